@@ -1,0 +1,233 @@
+"""Configuration: one dataclass per component, every default in one place.
+
+``load_toml(path)`` reads a TOML file whose tables are named like the dataclasses' sections
+(``[robot]``, ``[lidar]``, ...) and validates every key: an unknown key, a wrong type or a
+value out of range raises :class:`~hetnav.errors.ConfigError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_type_hints
+
+import numpy as np
+
+from hetnav.errors import ConfigError
+from hetnav.geometry import R_BODY_OPTICAL, make_transform
+from hetnav.types import CameraIntrinsics
+
+__all__ = [
+    "CameraConfig",
+    "LidarConfig",
+    "OdometryNoiseConfig",
+    "RobotConfig",
+    "SimConfig",
+    "from_mapping",
+    "load_toml",
+]
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: must be > 0, got {value}")
+
+
+def _nonneg(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0):
+        raise ValueError(f"{name}: must be >= 0, got {value}")
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Differential-drive robot body."""
+
+    radius_m: float = 0.25  # footprint radius
+    height_m: float = 0.60  # body height (top of the robot)
+    v_max: float = 0.5  # [m/s]
+    w_max: float = 1.5  # [rad/s]
+    dt_s: float = 0.1  # kinematic step, 10 Hz control
+
+    def __post_init__(self) -> None:
+        for f in ("radius_m", "height_m", "v_max", "w_max", "dt_s"):
+            _positive(f, getattr(self, f))
+
+
+@dataclass(frozen=True)
+class OdometryNoiseConfig:
+    """Wheel-odometry noise, the four-parameter odometry model (Thrun et al., Probabilistic
+    Robotics, Sect. 5.4; amcl's ``diff`` model). Per increment (rot1, trans, rot2):
+
+    * ``sigma_rot = sqrt(alpha1 * rot^2 + alpha2 * trans^2)``
+    * ``sigma_trans = sqrt(alpha3 * trans^2 + alpha4 * (rot1^2 + rot2^2))``
+    """
+
+    alpha1: float = 0.05  # rotation noise from rotation
+    alpha2: float = 0.02  # rotation noise from translation
+    alpha3: float = 0.05  # translation noise from translation
+    alpha4: float = 0.02  # translation noise from rotation
+
+    def __post_init__(self) -> None:
+        for f in ("alpha1", "alpha2", "alpha3", "alpha4"):
+            _nonneg(f, getattr(self, f))
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """Planar LiDAR, ray cast with PyBullet's ``rayTestBatch``."""
+
+    beams: int = 360
+    fov_deg: float = 360.0
+    range_min_m: float = 0.12
+    range_max_m: float = 12.0
+    height_m: float = 0.30  # mounting height of the scan plane
+    x_m: float = 0.0  # mounting offset forward of base_link
+    sigma_m: float = 0.01  # Gaussian range noise
+    dropout: float = 0.0  # probability a beam returns nothing
+    rate_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.beams < 1:
+            raise ValueError(f"beams: must be >= 1, got {self.beams}")
+        if not 0 < self.fov_deg <= 360:
+            raise ValueError(f"fov_deg: must be in (0, 360], got {self.fov_deg}")
+        _nonneg("range_min_m", self.range_min_m)
+        if not self.range_max_m > self.range_min_m:
+            raise ValueError(
+                f"range_max_m: must be > range_min_m ({self.range_min_m}), got {self.range_max_m}"
+            )
+        _positive("height_m", self.height_m)
+        _nonneg("sigma_m", self.sigma_m)
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"dropout: must be in [0, 1), got {self.dropout}")
+        _positive("rate_hz", self.rate_hz)
+
+    @property
+    def angle_min(self) -> float:
+        """First beam angle [rad]; a full circle starts at -pi, a partial FOV is centred."""
+        return -math.radians(self.fov_deg) / 2.0
+
+    @property
+    def angle_increment(self) -> float:
+        fov = math.radians(self.fov_deg)
+        # a full circle must not repeat its first beam at the end
+        n = self.beams if self.fov_deg >= 360.0 else max(self.beams - 1, 1)
+        return fov / n
+
+    @property
+    def T_base_lidar(self) -> np.ndarray:
+        return make_transform(np.eye(3), [self.x_m, 0.0, self.height_m])
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Forward-looking pinhole RGB camera with ground-truth depth and labels."""
+
+    width: int = 512
+    height: int = 256
+    hfov_deg: float = 90.0
+    x_m: float = 0.20  # forward of base_link
+    height_m: float = 0.50  # mounting height
+    pitch_deg: float = 0.0  # positive tilts the camera down
+    near_m: float = 0.05
+    far_m: float = 20.0
+    rate_hz: float = 5.0
+    stereo_baseline_m: float = 0.12  # ZED-like; right camera along the optical +x
+
+    def __post_init__(self) -> None:
+        if self.width < 8 or self.height < 8:
+            raise ValueError(f"width/height: must be >= 8, got {self.width}x{self.height}")
+        if not 10 <= self.hfov_deg <= 150:
+            raise ValueError(f"hfov_deg: must be in [10, 150], got {self.hfov_deg}")
+        _positive("height_m", self.height_m)
+        _positive("near_m", self.near_m)
+        if not self.far_m > self.near_m:
+            raise ValueError(f"far_m: must be > near_m ({self.near_m}), got {self.far_m}")
+        _positive("rate_hz", self.rate_hz)
+        _positive("stereo_baseline_m", self.stereo_baseline_m)
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return CameraIntrinsics.from_fov(self.width, self.height, self.hfov_deg)
+
+    @property
+    def T_base_camera(self) -> np.ndarray:
+        """Camera optical frame in base_link (pitch about the body y axis, down positive)."""
+        p = math.radians(self.pitch_deg)
+        c, s = math.cos(p), math.sin(p)
+        R_pitch = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+        return make_transform(R_pitch @ R_BODY_OPTICAL, [self.x_m, 0.0, self.height_m])
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything the simulator needs besides the world."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    odometry: OdometryNoiseConfig = field(default_factory=OdometryNoiseConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    render_camera: bool = True  # False: observations carry no images (LiDAR-only runs)
+    render_stereo: bool = False  # also render the right image of the stereo pair
+
+
+_NUMERIC = (int, float)
+
+
+def from_mapping(cls: type, data: Any, source: str, prefix: str = "") -> Any:
+    """Build dataclass ``cls`` from a mapping, validating keys and types.
+
+    Errors read ``SOURCE: PREFIXKEY: problem``, e.g.
+    ``sim.toml: lidar.beams: must be >= 1, got 0``.
+    """
+    here = prefix.rstrip(".") or "(top level)"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: {here}: must be a table, got {type(data).__name__}")
+    hints = get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in names:
+            raise ConfigError(
+                f"{source}: {prefix}{key}: unknown key (known: {', '.join(sorted(names))})"
+            )
+        hint = hints[key]
+        if dataclasses.is_dataclass(hint):
+            kwargs[key] = from_mapping(hint, value, source, f"{prefix}{key}.")
+            continue
+        if hint is bool:
+            ok = isinstance(value, bool)
+        elif hint is int:
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        elif hint is float:
+            ok = isinstance(value, _NUMERIC) and not isinstance(value, bool)
+            value = float(value) if ok else value
+        else:
+            ok = True
+        if not ok:
+            raise ConfigError(
+                f"{source}: {prefix}{key}: must be {hint.__name__}, "
+                f"got {type(value).__name__} {value!r}"
+            )
+        kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise ConfigError(f"{source}: {prefix}{exc}") from None
+
+
+def load_toml(path: str | Path, cls: type = SimConfig) -> Any:
+    """Read ``path`` (TOML) into ``cls``; errors name the file and key."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    return from_mapping(cls, data, str(p))

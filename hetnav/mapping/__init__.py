@@ -1,0 +1,1 @@
+"""Occupancy-grid mapping: map_server io, ray casting, SLAM."""
