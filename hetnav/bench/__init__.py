@@ -1,0 +1,1 @@
+"""Benchmarks (``hetnav bench ...``): speed targets measured against reference implementations."""

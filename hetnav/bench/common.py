@@ -1,0 +1,130 @@
+"""Shared machinery of ``hetnav bench ...``: timing, the printed table, the files written.
+
+Each benchmark builds a :class:`BenchResult` (rows for the table, flat figures for JSON) and
+calls :func:`emit`, which prints the table, writes it to ``reports/bench/<name>.md`` and, with
+``--json FILE``, the figures as flat JSON. Speed targets live here as rows with their target,
+never as timed asserts in tests.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hetnav.errors import UsageError
+
+__all__ = ["BenchResult", "Row", "emit", "machine_info", "preflight", "time_ms"]
+
+DEFAULT_OUT = Path("reports") / "bench"
+
+
+def time_ms(fn: Callable[[], Any], *, repeat: int = 20, warmup: int = 2) -> float:
+    """Median wall time of ``fn()`` in milliseconds over ``repeat`` calls after ``warmup``."""
+    for _ in range(warmup):
+        fn()
+    samples = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        samples.append((time.perf_counter() - t0) * 1e3)
+    return float(statistics.median(samples))
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of a benchmark table: what, measured value, unit, target and its sense."""
+
+    name: str
+    value: float
+    unit: str
+    target: float | None = None
+    lower_is_better: bool = True
+    note: str = ""
+
+    @property
+    def status(self) -> str:
+        if self.target is None or not math.isfinite(self.value):
+            return ""
+        ok = self.value <= self.target if self.lower_is_better else self.value >= self.target
+        return "ok" if ok else "MISSED"
+
+
+@dataclass
+class BenchResult:
+    name: str
+    rows: list[Row] = field(default_factory=list)
+    figures: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    def table(self) -> str:
+        head = "| measure | value | unit | target | status | note |\n|---|---:|---|---:|---|---|\n"
+        lines = []
+        for r in self.rows:
+            sense = "<=" if r.lower_is_better else ">="
+            tgt = f"{sense} {r.target:g}" if r.target is not None else ""
+            lines.append(f"| {r.name} | {r.value:.4g} | {r.unit} | {tgt} | {r.status} | {r.note} |")
+        return head + "\n".join(lines) + "\n"
+
+
+def machine_info() -> dict[str, Any]:
+    return {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+    }
+
+
+def emit(result: BenchResult, *, json_path: str | None, out_dir: Path | None = None) -> Path:
+    """Print the table and write ``<out_dir>/<name>.md`` (and ``json_path``). Both files are
+    written atomically; an unwritable path fails before anything is lost."""
+    out = out_dir if out_dir is not None else DEFAULT_OUT
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{out}: cannot create the output folder: {exc.strerror}") from None
+    md = out / f"{result.name}.md"
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+    info = machine_info()
+    text = (
+        f"# hetnav bench {result.name}\n\n{stamp}, Python {info['python']}, "
+        f"{info['machine']}, {info['cpus']} CPUs\n\n{result.table()}"
+    )
+    if result.notes:
+        text += "\n" + "\n".join(f"- {n}" for n in result.notes) + "\n"
+    _atomic_write(md, text)
+    print(text, end="")
+    if json_path:
+        figures = dict(result.figures)
+        _atomic_write(Path(json_path), json.dumps(figures, indent=1, sort_keys=True) + "\n")
+    return md
+
+
+def preflight(*paths: Path) -> None:
+    """Fail at once, before any work, if a file could not be written at ``paths``."""
+    for path in paths:
+        folder = path if path.suffix == "" else path.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / f".hetnav-write-probe-{os.getpid()}"
+            probe.write_bytes(b"x")
+            probe.unlink()
+        except OSError as exc:
+            raise UsageError(f"{folder}: output folder is not writable: {exc.strerror}") from None
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot write: {exc.strerror}") from None

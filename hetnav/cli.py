@@ -1,0 +1,69 @@
+"""The ``hetnav`` command.
+
+Sub-commands live in their own modules; each exposes ``register(subparsers)`` and is listed in
+:data:`COMMAND_MODULES`. Every error a user can cause prints one line
+``hetnav: error: ...`` on stderr and exits with code 2 (``--debug`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from hetnav import __version__
+from hetnav.errors import HetnavError
+
+__all__ = ["COMMAND_MODULES", "build_parser", "main"]
+
+#: modules that add sub-commands; a new command group is one new module plus one line here
+COMMAND_MODULES = (
+    "hetnav.worldgen.cli",
+    "hetnav.bench.cli",
+)
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump) and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"hetnav: error: {self.prog}: {message}\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hetnav", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"hetnav {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args_list
+    try:
+        parser = build_parser()
+        args = parser.parse_args(args_list)
+        rc = args.func(args)
+        return int(rc or 0)
+    except HetnavError as exc:
+        if debug:
+            raise
+        sys.stderr.write(f"hetnav: error: {exc}\n")
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        sys.stderr.write("hetnav: interrupted\n")
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
