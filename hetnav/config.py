@@ -151,7 +151,19 @@ class CameraConfig:
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
-        return CameraIntrinsics.from_fov(self.width, self.height, self.hfov_deg)
+        """The intrinsics of the images PyBullet's tiny renderer actually produces.
+
+        Its symmetric frustum is sampled at pixel ``i`` <-> NDC ``2 i / W - 1`` and at row
+        ``r`` <-> NDC ``1 - 2 (r + 1) / H``, so the optical axis falls on pixel
+        ``(W / 2, H / 2 - 1)``, half a pixel off the image centre in each direction (measured:
+        ``tests/integration/test_sensors.py::test_principal_point_matches_the_renderer``).
+        """
+        return CameraIntrinsics.from_fov(
+            self.width,
+            self.height,
+            self.hfov_deg,
+            principal_point=(self.width / 2.0, self.height / 2.0 - 1.0),
+        )
 
     @property
     def T_base_camera(self) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 
 __all__ = [
     "CameraFrame",
+    "CameraImage",
     "CameraIntrinsics",
     "Label",
     "LaserScan",
@@ -138,12 +139,22 @@ class CameraIntrinsics:
         object.__setattr__(self, "height", int(self.height))
 
     @classmethod
-    def from_fov(cls, width: int, height: int, hfov_deg: float) -> CameraIntrinsics:
-        """Square pixels, principal point at the image centre, horizontal FOV ``hfov_deg``."""
+    def from_fov(
+        cls,
+        width: int,
+        height: int,
+        hfov_deg: float,
+        principal_point: tuple[float, float] | None = None,
+    ) -> CameraIntrinsics:
+        """Square pixels and horizontal FOV ``hfov_deg``; the principal point defaults to the
+        image centre ``((W - 1) / 2, (H - 1) / 2)``."""
         if not 1.0 <= hfov_deg < 179.0:
             raise ValueError(f"hfov_deg must be in [1, 179), got {hfov_deg}")
         f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
-        K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+        if principal_point is None:
+            principal_point = ((width - 1) / 2.0, (height - 1) / 2.0)
+        cx, cy = principal_point
+        K = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
         return cls(K, width, height)
 
     @property
@@ -174,6 +185,16 @@ class CameraIntrinsics:
 
 
 @dataclass(frozen=True, slots=True)
+class CameraImage:
+    """What a camera observes: ``rgb (H, W, 3) uint8`` and its intrinsics. No ground truth."""
+
+    rgb: np.ndarray
+    intrinsics: CameraIntrinsics
+    stamp: float = 0.0
+    frame_id: str = "camera_optical"
+
+
+@dataclass(frozen=True, slots=True)
 class CameraFrame:
     """One camera image with aligned ground truth.
 
@@ -181,9 +202,10 @@ class CameraFrame:
     depth : (H, W) ndarray of float32, metres along the optical axis, 0 = nothing there
     labels : (H, W) ndarray of uint8, values of :class:`Label`
     instances : (H, W) ndarray of int32, index into the world's obstacles, -1 elsewhere
+    T_world_camera : (4, 4) pose of the optical frame this frame was rendered from
 
     ``depth``, ``labels`` and ``instances`` are ground truth: a perception stage under test
-    may only read ``rgb``.
+    may only read :attr:`image`.
     """
 
     rgb: np.ndarray
@@ -193,6 +215,12 @@ class CameraFrame:
     intrinsics: CameraIntrinsics
     stamp: float = 0.0
     frame_id: str = "camera_optical"
+    T_world_camera: np.ndarray | None = None
+
+    @property
+    def image(self) -> CameraImage:
+        """The observation part of the frame (RGB only)."""
+        return CameraImage(self.rgb, self.intrinsics, self.stamp, self.frame_id)
 
 
 @dataclass(frozen=True, slots=True)

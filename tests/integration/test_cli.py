@@ -1,0 +1,165 @@
+"""The ``hetnav`` command: outputs, and one-line errors with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from hetnav.cli import main
+from hetnav.worldgen import WorldSpec, generate
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_generate_check_show(tmp_path, capsys):
+    out = tmp_path / "o.json"
+    rc, text, _ = run(
+        capsys, "worlds", "generate", "--kind", "office", "--seed", "2", "-o", str(out)
+    )
+    assert rc == 0 and "office floor" in text
+    assert out.read_text() == generate("office", 2).to_json()
+    rc, text, _ = run(capsys, "worlds", "check", str(out))
+    assert rc == 0 and ": ok (office, seed 2)" in text
+    png = tmp_path / "o.png"
+    rc, _, _ = run(capsys, "worlds", "show", str(out), "--png", str(png))
+    assert rc == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_generator_params_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "c.json"
+    rc, _, _ = run(
+        capsys,
+        "worlds",
+        "generate",
+        "--kind",
+        "corridor",
+        "--seed",
+        "1",
+        "--param",
+        "layout=T",
+        "--param",
+        "width_m=2.2",
+        "-o",
+        str(out),
+    )
+    assert rc == 0
+    spec = WorldSpec.load(out)
+    assert spec.generator.params == {"layout": "T", "width_m": 2.2}
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["worlds", "generate", "--kind", "castle", "--seed", "1", "-o", "x.json"],
+            "invalid choice: 'castle'",
+        ),
+        (
+            ["worlds", "generate", "--kind", "hall", "--seed", "x", "-o", "x.json"],
+            "invalid int value: 'x'",
+        ),
+        (
+            [
+                "worlds",
+                "generate",
+                "--kind",
+                "hall",
+                "--seed",
+                "1",
+                "--param",
+                "fill=7",
+                "-o",
+                "x.json",
+            ],
+            "generator.params.fill: must be a number in [0.0, 0.9], got 7",
+        ),
+        (["worlds", "check", "missing.json"], "missing.json: (file): no such file"),
+        (["bench", "sensors", "--repeat", "0"], "--repeat must be >= 1"),
+        (["nonsense"], "invalid choice: 'nonsense'"),
+    ],
+)
+def test_errors_are_one_line_exit_2(tmp_path, monkeypatch, capsys, argv, message):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        sys.exit(main(argv))
+    assert info.value.code == 2
+    _, err = capsys.readouterr()
+    assert err.count("\n") == 1 and err.startswith("hetnav: error: ")
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_bad_world_file_names_the_field(tmp_path, capsys):
+    bad = generate("hall", 1).to_dict()
+    bad["obstacles"][3]["height"] = -0.2
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(bad))
+    rc, _, err = run(capsys, "worlds", "check", str(p))
+    assert rc == 2
+    assert err == f"hetnav: error: {p}: obstacles[3].height: must be > 0, got -0.2\n"
+
+
+def test_unwritable_output_fails_before_any_work(tmp_path, capsys):
+    import os
+
+    if os.geteuid() == 0:
+        pytest.skip("root ignores folder permissions")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        rc, out, err = run(capsys, "bench", "sensors", "--json", str(ro / "f.json"))
+        assert rc == 2 and "not writable" in err and out == ""
+    finally:
+        ro.chmod(0o700)
+
+
+def test_output_path_that_is_a_file_fails_before_any_work(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("keep me")
+    rc, out, err = run(capsys, "bench", "sensors", "--out", str(blocker / "sub"))
+    assert rc == 2 and "output folder is not writable" in err and out == ""
+    assert blocker.read_text() == "keep me"
+
+
+def test_bench_sensors_writes_its_figures(tmp_path, capsys):
+    js = tmp_path / "s.json"
+    rc, text, _ = run(
+        capsys,
+        "bench",
+        "sensors",
+        "--repeat",
+        "1",
+        "--json",
+        str(js),
+        "--out",
+        str(tmp_path / "bench"),
+    )
+    assert rc == 0 and "| 360-beam scan |" in text
+    figures = json.loads(js.read_text())
+    for key in ("scan_360_ms", "frame_256x128_ms", "frame_512x256_ms", "steps_per_s"):
+        assert isinstance(figures[key], float) and figures[key] > 0
+    assert (tmp_path / "bench" / "sensors.md").exists()
+
+
+def test_console_script_and_debug_flag(tmp_path):
+    exe = [sys.executable, "-m", "hetnav.cli"]
+    r = subprocess.run(
+        exe + ["worlds", "check", str(tmp_path / "none.json")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    r = subprocess.run(
+        exe + ["--debug", "worlds", "check", str(tmp_path / "none.json")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert r.returncode != 0 and "Traceback" in r.stderr
