@@ -21,6 +21,7 @@ __all__ = ["COMMAND_MODULES", "build_parser", "main"]
 COMMAND_MODULES = (
     "hetnav.worldgen.cli",
     "hetnav.bench.cli",
+    "hetnav.planning.cli",
 )
 
 EXIT_USAGE = 2

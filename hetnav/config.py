@@ -24,6 +24,7 @@ __all__ = [
     "CameraConfig",
     "LidarConfig",
     "OdometryNoiseConfig",
+    "PlannerConfig",
     "RobotConfig",
     "SimConfig",
     "from_mapping",
@@ -172,6 +173,36 @@ class SimConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     render_camera: bool = True  # False: observations carry no images (LiDAR-only runs)
     render_stereo: bool = False  # also render the right image of the stereo pair
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Costmap, Voronoi roadmap, grid A* and replanning (nav2's inflation names).
+
+    A cell is inscribed (cost 253: the robot's centre may not go there) when its centre lies
+    within ``robot_radius_m + footprint_padding_m`` plus half a cell diagonal of the centre of
+    an occupied cell, the same test as ``worldgen.groundtruth.traversable``.
+    """
+
+    robot_radius_m: float = 0.25
+    footprint_padding_m: float = 0.0
+    inflation_radius_m: float = 0.55  # costs decay to 0 at this distance [m]
+    cost_scaling_factor: float = 3.0  # exponential decay of the inflation cost [1/m]
+    unknown_is_free: bool = False  # plan through unknown cells (nav2 allow_unknown)
+    cost_weight: float = 2.0  # cost-aware A*: a step costs length * (1 + w * cost / 252)
+    spur_length_m: float = 0.5  # roadmap: leaf branches shorter than this are pruned
+    trigger_distance_m: float = 2.0  # replan when a blocking obstacle is this close
+    max_expansions: int = 20_000_000  # grid A* gives up (PlanningTimeout) beyond this
+
+    def __post_init__(self) -> None:
+        _positive("robot_radius_m", self.robot_radius_m)
+        for f in ("footprint_padding_m", "inflation_radius_m", "cost_scaling_factor"):
+            _nonneg(f, getattr(self, f))
+        for f in ("cost_weight", "spur_length_m"):
+            _nonneg(f, getattr(self, f))
+        _positive("trigger_distance_m", self.trigger_distance_m)
+        if self.max_expansions < 1:
+            raise ValueError(f"max_expansions: must be >= 1, got {self.max_expansions}")
 
 
 _NUMERIC = (int, float)
