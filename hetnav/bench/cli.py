@@ -18,6 +18,7 @@ __all__ = ["BENCHES", "EVALS", "register"]
 #: ``hetnav bench NAME`` -> module
 BENCHES: dict[str, str] = {
     "sensors": "hetnav.bench.sensors",
+    "planning": "hetnav.bench.planning",
 }
 
 #: ``hetnav eval NAME`` -> module

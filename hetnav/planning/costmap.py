@@ -277,14 +277,15 @@ class Costmap:
     # -- obstacle layer -------------------------------------------------------------------
     def stamp_cells(self, key: Hashable, cells: np.ndarray) -> np.ndarray:
         """Stamp lethal cells ``(K, 2)`` ``(ix, iy)`` under ``key`` (replacing what ``key``
-        held). Cells outside the grid are dropped. Returns the cells stamped."""
+        held). Cells outside the grid are dropped (the key is kept, with no cells). Returns
+        the cells stamped."""
         c = _cells_in_grid(self.grid, cells)
         old = self._stamps.pop(key, None)
         if old is not None:
             np.subtract.at(self._count, (old[:, 1], old[:, 0]), 1)
         if len(c):
             np.add.at(self._count, (c[:, 1], c[:, 0]), 1)
-            self._stamps[key] = c
+        self._stamps[key] = c  # kept even when empty (a footprint off the map)
         both = c if old is None else np.concatenate([c, old])
         self._update(both)
         return c

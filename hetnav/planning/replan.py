@@ -34,7 +34,15 @@ from hetnav.planning.costmap import Costmap, inscribed_radius_m
 from hetnav.planning.segments import path_clearance, shortcut_polyline
 from hetnav.types import OccupancyGrid, Path, Pose2D
 
-__all__ = ["Blocker", "ReplanDecision", "Replanner", "find_blockers", "plan_on_costmap"]
+__all__ = [
+    "Blocker",
+    "ReplanDecision",
+    "Replanner",
+    "densify",
+    "find_blockers",
+    "plan_on_costmap",
+    "remaining_path",
+]
 
 
 @dataclass(frozen=True)
@@ -109,8 +117,9 @@ def remaining_path(points: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return np.concatenate([proj[k : k + 1], pts[k + 1 :]])
 
 
-def _densify(points: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Samples along a polyline every ``step_m`` (vertices included) and their arc length."""
+def densify(points: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples ``(M, 2)`` along a polyline ``(K, 2)`` at most ``step_m`` apart (vertices
+    included) and their arc length ``(M,)`` [m]."""
     out = [points[:1]]
     arc = [np.zeros(1)]
     s0 = 0.0
@@ -144,12 +153,12 @@ def find_blockers(costmap: Costmap, path_points: np.ndarray, robot_xy: np.ndarra
     res = grid.resolution
     xy = np.asarray(robot_xy, dtype=np.float64).reshape(2)
     rest = remaining_path(path_points, xy)
-    samples, arc = _densify(rest, res * 0.25)
+    samples, arc = densify(rest, res * 0.25)
     r_ins = inscribed_radius_m(res, costmap.config)
     blockers: list[Blocker] = []
     keys = costmap.keys()
-    if keys:
-        cells = [costmap.footprint_cells(k) for k in keys]
+    cells = [costmap.footprint_cells(k) for k in keys]
+    if sum(len(c) for c in cells):
         owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(cells)])
         centres = grid.cell_to_world(np.concatenate(cells))
         tree = cKDTree(centres)

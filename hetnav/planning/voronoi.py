@@ -10,17 +10,21 @@ Construction (:func:`build_roadmap`):
 3. the skeleton becomes a graph: pixels with other than two skeleton neighbours are node
    pixels, 8-connected clusters of them one node each; the pixel chains between nodes are
    edges with their length [m] and minimum clearance [m]; a closed loop with no node gets
-   one; an edge with a diagonal step past a blocked cell (a corner that grid A* may not
-   cut) is kept but marked ``pinched`` and never used;
+   one; an edge with a diagonal step between two blocked cells (a pinch that grid A* may
+   not pass) is kept but marked ``pinched`` and never used (a diagonal step past one blocked
+   cell is walked round it, through the free side cell);
 4. spurs pruned: a leaf edge shorter than ``spur_length_m`` that hangs off a junction is
    removed, and nodes left with two edges are merged away, until nothing changes.
 
 Planning (:meth:`VoronoiRoadmap.plan`): start and goal are joined to the nearest skeleton
 pixel that a free segment reaches without coming closer to obstacles than either end (else
 the nearest one a free segment reaches); A* on the graph (Euclidean heuristic); then
-line-of-sight shortcuts that never lower the path's minimum clearance. Where the skeleton
-does not connect them but the free space does, grid A* on the same free space gives the
-path, so planning is complete; the result says which planner answered.
+line-of-sight shortcuts that never lower the path's minimum clearance. Grid A* on the same
+free space is run too: where the skeleton does not connect start and goal but the free space
+does, or where the roadmap path would come closer to obstacles than the grid A* path (a
+shorter roadmap route through a narrower gap; rare), the grid A* path, shortened the same
+way, is returned. So planning is complete and the path's minimum clearance is never below
+grid A*'s; the result says which planner answered and why.
 """
 
 from __future__ import annotations
@@ -163,7 +167,7 @@ def _skeleton_graph(skel, free):  # pragma: no cover - compiled
                             chain[used] = cr * W + cc2
                             used += 1
                             if cr != pr and cc2 != pc:
-                                if not (free[pr, cc2] and free[cr, pc]):
+                                if not free[pr, cc2] and not free[cr, pc]:
                                     pin = True
                             if node_of[cr, cc2] >= 0:
                                 b = node_of[cr, cc2]
@@ -525,20 +529,30 @@ class VoronoiRoadmap:
                     if pts is None:
                         reason = "a roadmap segment is not free"
         planner = "roadmap"
+        clear = -math.inf
+        if pts is not None:
+            pts = _dedupe(pts)
+            pts = pts[shortcut_polyline(self.free, self.distance_m, pts)]
+            _, clear = path_clearance(self.free, self.distance_m, pts)
+        # grid A* on the same free space: the fallback, and the clearance to match
+        try:
+            gp = astar(self.free, tuple(s_c), tuple(g_c), connectivity=8)
+        except NoPathFound:
+            raise NoPathFound(
+                f"start ({s_xy[0]:.3f}, {s_xy[1]:.3f}) m and goal "
+                f"({g_xy[0]:.3f}, {g_xy[1]:.3f}) m are not connected in the free space"
+            ) from None
+        grid_pts = _dedupe(np.concatenate([s_cf[None], gp.cells + 0.5, g_cf[None]]))
+        _, clear_grid = path_clearance(self.free, self.distance_m, grid_pts)
+        if pts is not None and clear < clear_grid:
+            reason = (
+                f"the roadmap path's clearance {clear:.3f} m is below grid A*'s {clear_grid:.3f} m"
+            )
+            pts = None
         if pts is None:
             planner = "grid_astar"
-            try:
-                gp = astar(self.free, tuple(s_c), tuple(g_c), connectivity=8)
-            except NoPathFound:
-                raise NoPathFound(
-                    f"start ({s_xy[0]:.3f}, {s_xy[1]:.3f}) m and goal "
-                    f"({g_xy[0]:.3f}, {g_xy[1]:.3f}) m are not connected in the free space"
-                ) from None
-            pts = np.concatenate([s_cf[None], gp.cells + 0.5, g_cf[None]])
-        pts = _dedupe(pts)
-        keep = shortcut_polyline(self.free, self.distance_m, pts)
-        pts = pts[keep]
-        ok, clear = path_clearance(self.free, self.distance_m, pts)
+            pts = grid_pts[shortcut_polyline(self.free, self.distance_m, grid_pts)]
+            _, clear = path_clearance(self.free, self.distance_m, pts)
         world = _cells_to_world(grid, pts)
         path = Path(world, float(np.linalg.norm(np.diff(world, axis=0), axis=1).sum()))
         return PlanResult(path=path, planner=planner, reason=reason, clearance_m=clear)
