@@ -31,6 +31,8 @@ GRID_SIZE = 1024
 BLOCKED_FRACTION = 0.2
 MAZE_CORRIDOR = 4
 MAZE_WALL = 1
+ROADMAP_SIDE_M = 49.7  # office world side for the roadmap bench, about 1000 cells at 5 cm
+REPLAN_SIDE_M = 20.0
 
 
 def default_movingai_dir() -> Path:
@@ -177,7 +179,7 @@ def _roadmap_rows(result: BenchResult, repeat: int) -> None:
     from hetnav.planning.costmap import Costmap
     from hetnav.planning.voronoi import build_roadmap
 
-    _, grid = _office_grid(49.7, 1)
+    _, grid = _office_grid(ROADMAP_SIDE_M, 1)
     free = Costmap(grid).free()
     build_roadmap(grid)  # compile
     reps = max(3, repeat // 2)
@@ -215,7 +217,7 @@ def _replan_rows(result: BenchResult, repeat: int) -> None:
     from hetnav.planning.costmap import Costmap
     from hetnav.planning.replan import Replanner
 
-    grid, path, pose, boxes = replan_scene()
+    grid, path, pose, boxes = replan_scene(REPLAN_SIDE_M)
     samples = []
     decision = None
     for k in range(repeat + 1):
@@ -229,7 +231,13 @@ def _replan_rows(result: BenchResult, repeat: int) -> None:
     assert decision is not None
     note = decision.reason if decision.path is not None else decision.error
     result.rows.append(
-        Row(f"replan {grid.height}x{grid.width} (20 m at 5 cm)", t, "ms", target=50.0, note=note)
+        Row(
+            f"replan {grid.height}x{grid.width} ({REPLAN_SIDE_M:g} m at 5 cm)",
+            t,
+            "ms",
+            target=50.0,
+            note=note,
+        )
     )
     result.figures["replan_ms"] = t
 

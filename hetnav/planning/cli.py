@@ -34,7 +34,12 @@ def register(sub) -> None:
         description=__doc__.splitlines()[0],
     )
     p.add_argument("map", metavar="MAP.yaml", help="map_server map (YAML beside its image)")
-    p.add_argument("--start", required=True, metavar="X,Y", help="start [m]")
+    p.add_argument(
+        "--start",
+        required=True,
+        metavar="X,Y",
+        help="start [m] (write --start=-1,2 for a negative x)",
+    )
     p.add_argument("--goal", required=True, metavar="X,Y", help="goal [m]")
     p.add_argument("--png", metavar="OUT.png", help="draw map, roadmap and path here")
     p.add_argument(
