@@ -274,3 +274,68 @@ def load_toml(path: str | Path, cls: type = SimConfig) -> Any:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
     return from_mapping(cls, data, str(p))
+
+
+@dataclass(frozen=True)
+class DepthNoiseConfig:
+    """A calibrated stand-in for monocular depth: errors that grow with distance.
+
+    Each obstacle's depth is scaled by ``1 + e``, ``e ~ N(0, rel_sigma(z))`` with
+    ``rel_sigma(z) = rel_sigma_0 + rel_sigma_per_m * z`` at the obstacle's median depth ``z``
+    (monocular depth errs mostly in scale, per object), then every pixel gets independent
+    relative noise ``pixel_rel_sigma``. The defaults follow the shape of the paper's Fig. 7
+    (error rising with distance) until a trained model's measured curve replaces them
+    (:meth:`hetnav.perception.depth_noise.DepthNoiseModel.from_error_bins`).
+    """
+
+    rel_sigma_0: float = 0.03
+    rel_sigma_per_m: float = 0.015  # [1/m]
+    pixel_rel_sigma: float = 0.01
+
+    def __post_init__(self) -> None:
+        for f in ("rel_sigma_0", "rel_sigma_per_m", "pixel_rel_sigma"):
+            _nonneg(f, getattr(self, f))
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Point clouds (paper Step 3) and competitive + complementary EKF fusion (Sect. 2.2)."""
+
+    grid_m: float = 0.04  # gridding
+    radius_m: float = 0.12  # radius filter: neighbours within
+    min_neighbors: int = 15  # radius filter: more than this many
+    roi_half_m: float = 0.12  # ROI +- about the LiDAR plane
+    body_band_m: tuple[float, float] = (0.0, 0.60)  # footprints for the costmap
+    max_range_m: float = 8.0  # camera objects farther than this are ignored
+    min_cloud_points: int = 5  # camera objects with fewer filtered points are ignored
+    lidar_sigma_m: float = 0.01  # range noise of a cluster centroid
+    lidar_bearing_sigma_rad: float = 0.005
+    camera_bearing_sigma_rad: float = 0.01
+    camera_min_sigma_m: float = 0.02  # floor of the camera's range sigma (gridding)
+    cluster_jump_m: float = 0.15  # range jump that splits LiDAR clusters
+    cluster_min_points: int = 2
+    static_tolerance_m: float = 0.10  # scan points this close to the map are the map's
+    gate_chi2: float = 9.21  # Mahalanobis gate, 2 dof, 99 %
+    process_sigma_m_per_s: float = 0.05  # random-walk noise on a track's position
+    miss_limit: int = 6  # frames a visible track may go unmatched before it is deleted
+    init_sigma_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in (
+            "grid_m",
+            "radius_m",
+            "roi_half_m",
+            "max_range_m",
+            "lidar_sigma_m",
+            "lidar_bearing_sigma_rad",
+            "camera_bearing_sigma_rad",
+            "camera_min_sigma_m",
+            "cluster_jump_m",
+            "static_tolerance_m",
+            "gate_chi2",
+            "init_sigma_m",
+        ):
+            _positive(f, getattr(self, f))
+        _nonneg("process_sigma_m_per_s", self.process_sigma_m_per_s)
+        if self.min_neighbors < 0 or self.cluster_min_points < 1 or self.miss_limit < 1:
+            raise ValueError("min_neighbors: must be >= 0 (cluster_min_points, miss_limit >= 1)")

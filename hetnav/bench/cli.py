@@ -18,11 +18,14 @@ __all__ = ["BENCHES", "EVALS", "register"]
 #: ``hetnav bench NAME`` -> module
 BENCHES: dict[str, str] = {
     "sensors": "hetnav.bench.sensors",
+    "fusion": "hetnav.bench.fusion",
     "planning": "hetnav.bench.planning",
 }
 
 #: ``hetnav eval NAME`` -> module
-EVALS: dict[str, str] = {}
+EVALS: dict[str, str] = {
+    "fusion": "hetnav.fusion.evaluate",
+}
 
 
 def _group(sub, name: str, help_: str, modules: dict[str, str], default_out: str) -> None:

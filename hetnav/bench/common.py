@@ -102,9 +102,23 @@ def emit(result: BenchResult, *, json_path: str | None, out_dir: Path | None = N
     _atomic_write(md, text)
     print(text, end="")
     if json_path:
-        figures = dict(result.figures)
-        _atomic_write(Path(json_path), json.dumps(figures, indent=1, sort_keys=True) + "\n")
+        figures = _jsonable(result.figures)
+        text = json.dumps(figures, indent=1, sort_keys=True, allow_nan=False) + "\n"
+        _atomic_write(Path(json_path), text)
     return md
+
+
+def _jsonable(v: Any) -> Any:
+    """Figures as strict JSON: NaN and inf become null, numpy scalars plain numbers."""
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, str):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
 
 
 def preflight(*paths: Path) -> None:

@@ -1,0 +1,433 @@
+"""Fusion against ground truth at the paper's distances (``hetnav eval fusion``).
+
+Obstacles of every kind stand straight ahead of the robot, their near surface at the paper's
+distances (1, 1.5, 2, 2.5, 3, 3.2, 4, 4.2 m) and beyond to 6 m, in several worlds. For each
+depth source (ground truth, the calibrated noise model, the trained Monodepth when its
+weights exist) and each placement, a few frames are fused with the robot standing still, and
+three estimates of the obstacle's near surface at the scan plane are compared with the exact
+one from the world's geometry:
+
+* camera-only: the filtered camera cloud (its points in the ROI about the plane);
+* LiDAR-only: the same tracker fed scans alone;
+* fused: the fused track (its corrected cloud in the ROI and the scan points it claimed).
+
+Each estimate is the nearest beam of a virtual scan of those points
+(:func:`hetnav.fusion.fuser.virtual_scan`). The fused cloud is also compared with the cloud the
+same pipeline builds from ground-truth depth (mean symmetric Chamfer distance).
+
+The headline range figures are over the placements the scan can resolve at all (at least two
+beams on the obstacle's cross-section at the plane, from the ground truth); thin parts (a
+chair's 6 cm column or 4 cm table legs a few metres away, which one-degree beams miss) are
+reported on their own, since there fusion can only be as good as the camera.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from hetnav.bench.common import BenchResult, Row
+from hetnav.config import FusionConfig, SimConfig
+from hetnav.fusion.fuser import HeterogeneousFusion, virtual_scan
+from hetnav.fusion.measurements import StaticMapFilter, camera_objects
+from hetnav.perception.depth_noise import DepthNoiseModel
+from hetnav.types import Pose2D
+from hetnav.worldgen.groundtruth import occupancy_grid
+from hetnav.worldgen.obstacles import obstacle_primitives
+from hetnav.worldgen.spec import Obstacle, WorldSpec
+
+__all__ = ["DISTANCES_M", "add_arguments", "chamfer_m", "evaluate", "run"]
+
+#: the paper's Fig. 8 distances, then on to 6 m
+DISTANCES_M = (1.0, 1.5, 2.0, 2.5, 3.0, 3.2, 4.0, 4.2, 5.0, 6.0)
+#: footprint length, width, height, z_min of each kind as placed
+KIND_DIMS = {
+    "person": (0.30, 0.50, 1.70, 0.0),
+    "chair": (0.62, 0.62, 0.95, 0.0),
+    "table": (1.00, 0.70, 0.74, 0.0),
+    "box": (0.50, 0.50, 0.60, 0.0),
+    "low": (0.60, 0.60, 0.15, 0.0),
+    "overhang": (0.40, 1.00, 0.10, 0.45),
+    "slab": (0.50, 0.80, 0.20, 0.80),
+}
+SOURCES = ("ground_truth", "noise_model", "trained")
+FRAMES = 3
+
+
+def chamfer_m(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean symmetric Chamfer distance [m]: the mean of the two directed mean nearest-point
+    distances between clouds ``a (N, 3)`` and ``b (M, 3)``."""
+    if not len(a) or not len(b):
+        return math.nan
+    da, _ = cKDTree(b).query(a)
+    db, _ = cKDTree(a).query(b)
+    return float(0.5 * (da.mean() + db.mean()))
+
+
+def beams_on(cut, origin: np.ndarray, heading: float, lidar, max_range_m: float = 8.0) -> int:
+    """How many LiDAR beams hit the obstacle's cross-section ``cut`` at all (ground truth,
+    marched at 1 cm): below 2 the scan cannot resolve it (a chair's column far away)."""
+    if len(cut) == 0:
+        return 0
+    ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams) + heading
+    t = np.arange(0.0, max_range_m, 0.01)
+    hits = 0
+    for a in ang[np.abs(np.mod(ang - heading + np.pi, 2 * np.pi) - np.pi) < np.pi / 2]:
+        pts = origin + t[:, None] * np.array([math.cos(a), math.sin(a)])
+        hits += bool((cut.signed_distance(pts) < 0).any())
+    return hits
+
+
+def _near(points: np.ndarray, origin: np.ndarray, heading: float, lidar) -> float:
+    if points is None or not len(points):
+        return math.nan
+    _, _, r = virtual_scan(points, origin, heading, lidar)
+    return float(r.min()) if len(r) else math.nan
+
+
+def _points_on(tracks, cut, in_plane: bool, tol_m: float = 0.3) -> np.ndarray | None:
+    """The scan-plane points of the tracks within ``tol_m`` of the obstacle's cross-section."""
+    if not in_plane:
+        return None
+    parts = [
+        t.plane_points
+        for t in tracks
+        if len(t.plane_points) and float(cut.signed_distance(t.xy[None])[0]) < tol_m
+    ]
+    return np.concatenate(parts) if parts else None
+
+
+@dataclass(frozen=True)
+class Placement:
+    world: str
+    kind: str
+    distance_m: float
+    lateral_m: float
+    yaw: float
+
+
+def _worlds(worlds_dir: Path) -> list[WorldSpec]:
+    from hetnav.worldgen import generate
+
+    out = []
+    for name in ("corridor-7", "corridor-3"):
+        p = worlds_dir / f"{name}.json"
+        if p.exists():
+            out.append(WorldSpec.load(p))
+    out.append(generate("hall", 5, width_m=14.0, height_m=9.0, fill=0.0))
+    return out
+
+
+def _depth_source(name: str):
+    """``(depth_fn(frame, rng) -> depth, sigma_fn(range) -> m)`` or None if unavailable."""
+    if name == "ground_truth":
+        return (lambda fr, rng: fr.depth), (lambda r: 0.02)
+    if name == "noise_model":
+        m = DepthNoiseModel()
+        return (lambda fr, rng: m.apply(fr.depth, fr.instances, rng)), m.sigma_m
+    try:  # the trained Monodepth (perception issue); absent until it ships
+        from hetnav.perception.depth import load_default_depth_model  # type: ignore
+    except ImportError:
+        return None
+    model = load_default_depth_model()
+    return (lambda fr, rng: model.predict(fr.rgb)), model.sigma_m
+
+
+def evaluate(
+    *,
+    worlds_dir: Path = Path("worlds"),
+    sources: tuple[str, ...] = SOURCES,
+    frames: int = FRAMES,
+    seed: int = 0,
+    kinds: tuple[str, ...] = tuple(KIND_DIMS),
+    distances: tuple[float, ...] = DISTANCES_M,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the placements; returns per-source figures (``None`` for an unavailable source)
+    plus ``samples`` (one dict per placement and source) and ``notes``."""
+    from tqdm import tqdm
+
+    from hetnav.sim import NavEnv
+
+    fcfg = FusionConfig()
+    worlds = _worlds(worlds_dir)
+    rng_place = np.random.default_rng(seed)
+    placements = [
+        Placement(
+            w.name,
+            k,
+            d,
+            float(rng_place.uniform(-0.15, 0.15)),
+            float(rng_place.uniform(-math.pi, math.pi)),
+        )
+        for w in worlds
+        for k in kinds
+        for d in distances
+    ]
+    samples: list[dict[str, Any]] = []
+    notes: list[str] = []
+    result: dict[str, Any] = {}
+    by_name = {w.name: w for w in worlds}
+    statics = {
+        w.name: StaticMapFilter(occupancy_grid(w, 0.05, (0.30, 0.30)), fcfg.static_tolerance_m)
+        for w in worlds
+    }
+    for source in sources:
+        ds = _depth_source(source)
+        if ds is None:
+            notes.append(f"{source}: no trained depth model is installed yet; skipped")
+            result[source] = None
+            continue
+        depth_fn, sigma_fn = ds
+        rng = np.random.default_rng([seed, SOURCES.index(source)])
+        bar = tqdm(placements, desc=f"fusion eval ({source})", disable=not progress, leave=False)
+        for pl in bar:
+            spec = by_name[pl.world]
+            samples.append(
+                _run_placement(
+                    NavEnv,
+                    spec,
+                    pl,
+                    source,
+                    depth_fn,
+                    sigma_fn,
+                    fcfg,
+                    statics[pl.world],
+                    frames,
+                    rng,
+                )
+            )
+        result[source] = _summarise([s for s in samples if s["source"] == source])
+    result["samples"] = samples
+    result["notes"] = notes
+    return result
+
+
+def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, frames, rng):
+    L, W, H, z0 = KIND_DIMS[pl.kind]
+    start = spec.start
+    c, s = math.cos(start.theta), math.sin(start.theta)
+    ahead = pl.distance_m + L / 2
+    ox = start.x + c * ahead - s * pl.lateral_m
+    oy = start.y + s * ahead + c * pl.lateral_m
+    ob = Obstacle(pl.kind, ox, oy, pl.yaw, L, W, H, z0)
+    with NavEnv(spec, SimConfig()) as env:
+        env.reset(seed=int(rng.integers(2**31)), options={"obstacles": [ob], "start": start})
+        index = len(spec.obstacles)
+        lidar = env.config.lidar
+        fused = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
+        lidar_only = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
+        t_frame = []
+        for k in range(frames):
+            fr = env.render()
+            scan = env.scan()
+            depth = depth_fn(fr, rng)
+            inst = np.where(fr.instances == index, index, -1)
+            t1 = time.perf_counter()
+            objs = camera_objects(
+                depth, inst, fr.intrinsics, fr.T_world_camera, env.pose, lidar.T_base_lidar, fcfg
+            )
+            out = fused.update(0.2 * k, env.pose, scan, objs)
+            t_frame.append(time.perf_counter() - t1)
+            lo = lidar_only.update(0.2 * k, env.pose, scan, None)
+        gt_objs = camera_objects(
+            fr.depth, inst, fr.intrinsics, fr.T_world_camera, env.pose, lidar.T_base_lidar, fcfg
+        )
+        pose: Pose2D = env.pose
+    origin = np.array([pose.x, pose.y]) + lidar.x_m * np.array([c, s])
+    cut = obstacle_primitives(ob, index).band(lidar.height_m, lidar.height_m)
+    in_plane = len(cut) > 0
+    gt_near = float(cut.signed_distance(origin[None])[0]) if in_plane else math.nan
+    cam = objs[0] if objs else None
+    cam_near = (
+        _near(cam.cloud[cam.roi], origin, pose.theta, lidar)
+        if cam is not None and cam.roi.any()
+        else math.nan
+    )
+    tid = out.associations.get(index)
+    track = next((t for t in out.tracks if t.id == tid), None)
+    # an obstacle may be several tracks (a table's legs): use every track that lies on it
+    fused_pts = _points_on(out.tracks, cut, in_plane)
+    fused_near = _near(fused_pts, origin, pose.theta, lidar)
+    lidar_pts = _points_on(lo.tracks, cut, in_plane)
+    lidar_near = _near(lidar_pts, origin, pose.theta, lidar)
+    lt = lidar_pts is not None and len(lidar_pts) > 0
+    gt_cloud = gt_objs[0].cloud if gt_objs else np.zeros((0, 3))
+    n_beams = beams_on(cut, origin, pose.theta, lidar)
+    return {
+        "beams_on": n_beams,
+        "resolvable": bool(in_plane and n_beams >= 2),
+        "source": source,
+        "world": pl.world,
+        "kind": pl.kind,
+        "distance_m": pl.distance_m,
+        "in_plane": in_plane,
+        "gt_near_m": gt_near,
+        "camera_err_m": abs(cam_near - gt_near),
+        "lidar_err_m": abs(lidar_near - gt_near),
+        "fused_err_m": abs(fused_near - gt_near),
+        "camera_detected": cam is not None,
+        "lidar_detected": bool(lt),
+        "fused_lidar_support": bool(track is not None and track.lidar),
+        "fused_camera_only": bool(track is not None and track.camera_only),
+        "chamfer_fused_m": chamfer_m(track.cloud, gt_cloud)
+        if track is not None and track.cloud is not None
+        else math.nan,
+        "chamfer_camera_m": chamfer_m(cam.cloud, gt_cloud) if cam is not None else math.nan,
+        "frame_ms": 1e3 * float(np.mean(t_frame)),
+        "fused_cloud": track.cloud if track is not None else None,
+        "gt_cloud": gt_cloud,
+    }
+
+
+def _nanmean(v) -> float:
+    a = np.asarray([x for x in v if np.isfinite(x)], dtype=np.float64)
+    return float(a.mean()) if len(a) else math.nan
+
+
+def _bins(samples: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    out = []
+    for d in sorted({s["distance_m"] for s in samples}):
+        at = [s for s in samples if s["distance_m"] == d]
+        out.append(
+            {
+                "distance_m": d,
+                "camera_err_m": _nanmean(s["camera_err_m"] for s in at),
+                "lidar_err_m": _nanmean(s["lidar_err_m"] for s in at),
+                "fused_err_m": _nanmean(s["fused_err_m"] for s in at),
+                "n": len(at),
+                "fused_n": int(sum(np.isfinite(s["fused_err_m"]) for s in at)),
+            }
+        )
+    return out
+
+
+def _summarise(samples: list[dict[str, Any]]) -> dict[str, Any]:
+    """Headline figures over the placements the scan resolves (at least two beams on the
+    obstacle's cross-section at the plane); the thin ones (a chair's column, table legs
+    beyond a few metres) are reported beside them, where fused can only be camera-only."""
+    solid = [s for s in samples if s["resolvable"]]
+    thin = [s for s in samples if s["in_plane"] and not s["resolvable"]]
+    bins = _bins(solid)
+    beyond = [s for s in solid if s["distance_m"] > 3.0]
+    cam_b = _nanmean(s["camera_err_m"] for s in beyond)
+    fus_b = _nanmean(s["fused_err_m"] for s in beyond)
+    supported = [s for s in samples if s["fused_lidar_support"]]
+    return {
+        "fused_range_error_max_m": max(
+            (b["fused_err_m"] for b in bins if np.isfinite(b["fused_err_m"])), default=math.nan
+        ),
+        "camera_to_fused_error_ratio_beyond_3m": cam_b / fus_b if fus_b > 0 else math.nan,
+        "chamfer_mean_m": _nanmean(s["chamfer_fused_m"] for s in supported),
+        "chamfer_all_mean_m": _nanmean(s["chamfer_fused_m"] for s in samples),
+        "chamfer_camera_mean_m": _nanmean(s["chamfer_camera_m"] for s in samples),
+        "frame_ms_mean": _nanmean(s["frame_ms"] for s in samples),
+        "bins": bins,
+        "thin_bins": _bins(thin),
+        "placements": len(samples),
+        "resolvable_placements": len(solid),
+    }
+
+
+# -- hetnav eval fusion ---------------------------------------------------------------------
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--worlds", default="worlds", help="folder of the canonical worlds")
+    p.add_argument("--frames", type=int, default=FRAMES, help="frames fused per placement")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--sources",
+        default=",".join(SOURCES),
+        help=f"comma-separated depth sources ({', '.join(SOURCES)})",
+    )
+    p.add_argument(
+        "--plots",
+        default="reports/eval/fusion",
+        help="folder for the error-vs-distance and point-cloud figures",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> BenchResult:
+    from hetnav.errors import UsageError
+
+    sources = tuple(s.strip() for s in args.sources.split(",") if s.strip())
+    bad = [s for s in sources if s not in SOURCES]
+    if bad:
+        raise UsageError(
+            f"--sources: unknown depth source {bad[0]!r} (known: {', '.join(SOURCES)})"
+        )
+    if args.frames < 1:
+        raise UsageError(f"--frames must be >= 1, got {args.frames}")
+    rep = evaluate(
+        worlds_dir=Path(args.worlds),
+        sources=sources,
+        frames=args.frames,
+        seed=args.seed,
+        progress=not args.quiet,
+    )
+    res = BenchResult("fusion")
+    for source in sources:
+        r = rep[source]
+        if r is None:
+            res.figures[source] = None
+            continue
+        res.rows += [
+            Row(
+                f"{source}: fused near-surface error, worst distance",
+                r["fused_range_error_max_m"],
+                "m",
+                0.03,
+            ),
+            Row(
+                f"{source}: camera / fused error beyond 3 m",
+                r["camera_to_fused_error_ratio_beyond_3m"],
+                "x",
+                5.0,
+                lower_is_better=False,
+            ),
+            Row(
+                f"{source}: Chamfer fused vs ground-truth cloud (LiDAR-supported)",
+                r["chamfer_mean_m"],
+                "m",
+                0.05,
+            ),
+            Row(
+                f"{source}: Chamfer fused vs ground truth, every track",
+                r["chamfer_all_mean_m"],
+                "m",
+            ),
+            Row(f"{source}: Chamfer camera-only vs ground truth", r["chamfer_camera_mean_m"], "m"),
+            Row(
+                f"{source}: point cloud + filters + fusion per frame",
+                r["frame_ms_mean"],
+                "ms",
+                10.0,
+            ),
+        ]
+        for label, key in (("", "bins"), (" thin", "thin_bins")):
+            for b in r[key]:
+                res.rows.append(
+                    Row(
+                        f"{source}{label} @ {b['distance_m']:g} m: fused error",
+                        b["fused_err_m"],
+                        "m",
+                        note=f"camera {b['camera_err_m']:.3f}, lidar {b['lidar_err_m']:.3f}, "
+                        f"fused on {b['fused_n']}/{b['n']}",
+                    )
+                )
+        res.figures[source] = {k: v for k, v in r.items() if k != "frame_ms_mean"}
+    res.notes += rep["notes"]
+    from hetnav.fusion.figures import plot_clouds, plot_error_vs_distance
+
+    out = Path(args.plots)
+    paths = [plot_error_vs_distance(rep, out / "error_vs_distance.png")]
+    paths.append(plot_clouds(rep, out / "clouds_person.png"))
+    res.notes += [f"figure: {p}" for p in paths if p is not None]
+    return res

@@ -1,0 +1,530 @@
+"""Heterogeneous fusion of camera and LiDAR (the paper's Sect. 2.2).
+
+Competitive fusion
+------------------
+Each obstacle is one :class:`~hetnav.fusion.ekf.RangeBearingEKF` track on its world position.
+In a camera frame every camera object (a filtered obstacle cloud) claims the LiDAR points that
+fall inside its bearing interval at the scan plane and inside its range gate; their centroid is
+the LiDAR measurement ``z_L`` (sigma ``lidar_sigma_m``), the centroid of the cloud's points in
+the ROI (+-12 cm about the scan plane) is the camera measurement ``z_C`` with a sigma that grows
+with range (the depth model's error curve). A track is updated by ``z_L`` then ``z_C``, so for
+a single measurement pair and a flat prior the fused range is the inverse-variance mean,
+between the two and with a variance below both (1-D: ``K = P / (P + R)``). Between camera
+frames, tracks claim the scan points near their footprint and are updated by LiDAR alone.
+Unclaimed scan points form LiDAR-only tracks; camera objects with no point in the ROI (entirely
+below or above the plane) form camera-only tracks, whose estimate is the camera's and whose
+sigma is the camera's.
+
+Complementary fusion
+--------------------
+The camera's error is along its viewing rays (monocular depth errs in scale), so the whole
+cloud is corrected along them, about the camera centre ``o`` (horizontal position, height
+``z_o``). Let ``c`` be the ROI centroid, seen from ``o`` at horizontal range ``r_c`` and
+bearing ``b_c``, and ``x+`` the track's updated estimate, seen at ``r+``, ``b+``. With
+
+``s = r+ / r_c``,  ``d = b+ - b_c``,
+
+every point ``p`` of the cloud becomes
+
+``p' = (o, z_o) + [R_z(d) s (p_xy - o), s (p_z - z_o)]``,
+
+which moves ``c`` exactly onto ``x+`` and each other point along its own ray by the same
+factor. In Kalman terms ``r+ - r_c`` is the part of the camera's innovation the filter
+rejects, ``-(I - H K) (z_C - h(x-))`` to first order. Because ``x+`` is a convex combination of
+the measurements, ``s`` moves the cloud toward the LiDAR and never away; it is clamped to the
+interval between the camera's and the LiDAR's range of this frame to keep that exact. Tracks
+with no LiDAR support are not corrected.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from hetnav.config import FusionConfig, LidarConfig
+from hetnav.fusion.ekf import RangeBearingEKF
+from hetnav.fusion.measurements import (
+    CameraObject,
+    LidarCluster,
+    StaticMapFilter,
+    polar_from,
+    unexplained_points,
+)
+from hetnav.types import LaserScan, Pose2D
+
+__all__ = [
+    "FusedTrack",
+    "FusionFrame",
+    "HeterogeneousFusion",
+    "beam_bins",
+    "complementary_correct",
+    "virtual_scan",
+]
+
+#: spread of a surface centroid with the viewpoint [m], added when associating
+CENTROID_SPREAD_M = 0.15
+CLAIM_RADIUS_M = 0.20
+#: depth of the first surface a camera bin keeps [m]
+FIRST_SURFACE_M = 0.06
+#: height layer about the scan plane a camera bin keeps [m] (one grid cell)
+PLANE_LAYER_M = 0.04
+
+
+def beam_bins(lidar: LidarConfig, bearing: np.ndarray) -> np.ndarray:
+    """Index of the LiDAR beam whose direction is nearest each bearing (robot frame)."""
+    k = np.round((np.asarray(bearing) - lidar.angle_min) / lidar.angle_increment).astype(int)
+    return np.mod(k, lidar.beams) if lidar.fov_deg >= 360.0 else k
+
+
+def virtual_scan(
+    points: np.ndarray, origin: np.ndarray, heading: float, lidar: LidarConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the LiDAR would read off a cloud: per beam, the first surface the points show
+    at the scan plane.
+
+    ``points`` is ``(N, 3)`` world (or ``(N, 2)``, taken as lying on the plane). In each beam's
+    bin the points nearest the plane's height are kept (within one ``PLANE_LAYER_M`` of the
+    closest), then the median range of those within ``FIRST_SURFACE_M`` of the nearest: the
+    surface a ray at the plane height would hit first, robust to noise.
+
+    Returns ``(beams (B,) int, points (B, 2) world, ranges (B,))``.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or not len(p):
+        return np.zeros(0, int), np.zeros((0, 2)), np.zeros(0)
+    dz = np.abs(p[:, 2] - lidar.height_m) if p.shape[1] == 3 else np.zeros(len(p))
+    pol = polar_from(origin, heading, p[:, :2])
+    bins = beam_bins(lidar, pol[:, 1])
+    order = np.lexsort((pol[:, 0], bins))
+    bins, pol, dz = bins[order], pol[order], dz[order]
+    starts = np.flatnonzero(np.r_[True, bins[1:] != bins[:-1]])
+    ends = np.r_[starts[1:], len(bins)]
+    ranges = np.empty(len(starts))
+    bear = np.empty(len(starts))
+    best_dz = np.empty(len(starts))
+    for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        best_dz[k] = dz[a:b].min()
+        layer = dz[a:b] <= best_dz[k] + PLANE_LAYER_M
+        r = pol[a:b, 0][layer]  # sorted by range within the bin
+        ranges[k] = np.median(r[r <= r[0] + FIRST_SURFACE_M])
+        bear[k] = np.median(pol[a:b, 1][layer])
+    # only the beams whose surface lies in the cloud's layer nearest the plane: a chair's
+    # seat edge in the ROI is not what a ray at the plane hits where the column is
+    keep = best_dz <= best_dz.min() + PLANE_LAYER_M
+    ranges, bear = ranges[keep], bear[keep]
+    pts = np.asarray(origin) + ranges[:, None] * np.stack(
+        [np.cos(bear + heading), np.sin(bear + heading)], axis=-1
+    )
+    return bins[starts][keep], pts, ranges
+
+
+def complementary_correct(
+    cloud: np.ndarray, origin_xy: np.ndarray, origin_z: float, scale: float, dbearing: float
+) -> np.ndarray:
+    """Move ``cloud (N, 3)`` along the viewing rays from the camera centre (module doc)."""
+    c, s = math.cos(dbearing), math.sin(dbearing)
+    q = np.asarray(cloud, dtype=np.float64) - [origin_xy[0], origin_xy[1], origin_z]
+    out = np.empty_like(q)
+    out[:, 0] = scale * (c * q[:, 0] - s * q[:, 1])
+    out[:, 1] = scale * (s * q[:, 0] + c * q[:, 1])
+    out[:, 2] = scale * q[:, 2]
+    return out + [origin_xy[0], origin_xy[1], origin_z]
+
+
+@dataclass
+class _Track:
+    id: int
+    ekf: RangeBearingEKF
+    lidar: bool = False  # ever supported by the LiDAR
+    camera: bool = False  # ever seen by the camera
+    misses: int = 0
+    hits: int = 0
+    cloud: np.ndarray | None = None  # latest corrected camera cloud (world)
+    lidar_points: np.ndarray | None = None  # latest claimed scan points (world xy)
+    camera_sigma_m: float = math.inf
+
+    def plane_points(self, plane_z: float, roi: float) -> np.ndarray:
+        parts = []
+        if self.lidar_points is not None and len(self.lidar_points):
+            parts.append(self.lidar_points)
+        if self.cloud is not None and len(self.cloud):
+            m = np.abs(self.cloud[:, 2] - plane_z) <= roi
+            if m.any():
+                parts.append(self.cloud[m, :2])
+        return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+
+@dataclass(frozen=True)
+class FusedTrack:
+    """One obstacle after a frame.
+
+    xy : (2,) world position estimate (centroid of its visible surface at the scan plane, or
+        of its whole cloud for a camera-only track)
+    cov : (2, 2) covariance
+    cloud : (N, 3) corrected world cloud, or None if the camera never saw it
+    footprint : (M, 2) world points inside the robot's body band, for the costmap
+    plane_points : (K, 3) what the track knows about the scan plane: the corrected cloud's
+        points in the ROI and the scan points it claimed (at the plane's height)
+    """
+
+    id: int
+    xy: np.ndarray
+    cov: np.ndarray
+    lidar: bool
+    camera: bool
+    cloud: np.ndarray | None
+    footprint: np.ndarray
+    plane_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    @property
+    def camera_only(self) -> bool:
+        return self.camera and not self.lidar
+
+    @property
+    def sigma_m(self) -> float:
+        return float(math.sqrt(max(np.linalg.eigvalsh(self.cov).max(), 0.0)))
+
+
+@dataclass(frozen=True)
+class FusionFrame:
+    stamp: float
+    tracks: tuple[FusedTrack, ...]
+    associations: dict[int, int] = field(default_factory=dict)  # camera instance -> track id
+
+
+class HeterogeneousFusion:
+    """Tracks obstacles from LiDAR scans and camera objects.
+
+    Parameters
+    ----------
+    config : FusionConfig
+    lidar : LidarConfig (mounting and beam angles: camera clouds are binned on its beams)
+    camera_sigma : range [m] -> camera range sigma [m] (the depth source's error curve)
+    static : optional filter of scan points explained by the static map
+    """
+
+    def __init__(
+        self,
+        config: FusionConfig,
+        lidar: LidarConfig,
+        camera_sigma: Callable[[float], float],
+        static: StaticMapFilter | None = None,
+        *,
+        camera_fov_rad: float = math.radians(90.0),
+    ) -> None:
+        self.config = config
+        self.lidar = lidar
+        self.T_base_lidar = lidar.T_base_lidar
+        self.camera_sigma = camera_sigma
+        self.static = static
+        self.camera_fov_rad = camera_fov_rad
+        self.tracks: list[_Track] = []
+        self._next_id = 0
+        self._stamp: float | None = None
+
+    # -- helpers ----------------------------------------------------------------------------
+    def _lidar_origin(self, pose: Pose2D) -> np.ndarray:
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        t = self.T_base_lidar[:2, 3]
+        return np.array([pose.x + c * t[0] - s * t[1], pose.y + s * t[0] + c * t[1]])
+
+    def _R_lidar(self, n_points: int) -> np.ndarray:
+        c = self.config
+        sr = math.sqrt(c.lidar_sigma_m**2 / max(n_points, 1) + 0.01**2)
+        return np.diag([sr**2, c.lidar_bearing_sigma_rad**2])
+
+    def _R_camera(self, r: float) -> tuple[np.ndarray, float]:
+        c = self.config
+        s = max(float(self.camera_sigma(r)), c.camera_min_sigma_m)
+        return np.diag([s**2, c.camera_bearing_sigma_rad**2]), s
+
+    def _new_track(self, xy: np.ndarray) -> _Track:
+        t = _Track(self._next_id, RangeBearingEKF(xy, self.config.init_sigma_m))
+        self._next_id += 1
+        self.tracks.append(t)
+        return t
+
+    @staticmethod
+    def _rb_cov_to_xy(z: np.ndarray, R: np.ndarray, heading: float) -> np.ndarray:
+        r, b = float(z[0]), float(z[1]) + heading
+        J = np.array([[math.cos(b), -r * math.sin(b)], [math.sin(b), r * math.cos(b)]])
+        return J @ R @ J.T
+
+    def _associate(self, xy: np.ndarray, cov: np.ndarray, exclude: set[int]) -> _Track | None:
+        best, best_d = None, self.config.gate_chi2
+        spread = np.eye(2) * CENTROID_SPREAD_M**2
+        for t in self.tracks:
+            if t.id in exclude:
+                continue
+            d = xy - t.ekf.xy
+            S = cov + t.ekf.P + spread
+            m = float(d @ np.linalg.solve(S, d))
+            if m < best_d:
+                best, best_d = t, m
+        return best
+
+    # -- the frame update -------------------------------------------------------------------
+    def update(
+        self,
+        stamp: float,
+        pose: Pose2D,
+        scan: LaserScan | None,
+        objects: list[CameraObject] | None,
+    ) -> FusionFrame:
+        """One step: ``scan`` (or None) and, in camera frames, the camera ``objects``."""
+        cfg = self.config
+        dt = 0.0 if self._stamp is None else max(stamp - self._stamp, 0.0)
+        self._stamp = stamp
+        for t in self.tracks:
+            t.ekf.predict(dt, cfg.process_sigma_m_per_s)
+        origin = self._lidar_origin(pose)
+        plane = float(self.T_base_lidar[2, 3])
+
+        # unexplained scan points (single points too: a thin leg far away is one beam)
+        pts = np.zeros((0, 2))
+        if scan is not None:
+            pts = unexplained_points(scan, pose, self.T_base_lidar, self.static)
+        claimed = np.zeros(len(pts), dtype=bool)
+        updated: set[int] = set()
+        associations: dict[int, int] = {}
+
+        if objects is not None:
+            polar = polar_from(origin, pose.theta, pts) if len(pts) else np.zeros((0, 2))
+            for obj in objects:
+                z_l = R_l = lidar_pts = None
+                cbins, cpts = self._camera_bins(obj, origin, pose)
+                use = np.ones(len(cbins), dtype=bool)
+                if obj.in_plane and len(pts):
+                    mine = self._claim_for_object(obj, origin, pose, polar, scan) & ~claimed
+                    if mine.sum() >= cfg.cluster_min_points:
+                        lidar_pts = pts[mine]
+                        claimed |= mine
+                        lbins = self._bins(polar[mine, 1])
+                        both = np.intersect1d(lbins, cbins)
+                        if len(both) >= cfg.cluster_min_points:
+                            # the same beams for both sensors: their centroids are one quantity
+                            use = np.isin(cbins, both)
+                            lsel = lidar_pts[np.isin(lbins, both)]
+                        else:
+                            lsel = lidar_pts
+                        z_l = polar_from(origin, pose.theta, lsel.mean(axis=0)[None])[0]
+                        R_l = self._R_lidar(len(lsel))
+                c_xy = cpts[use].mean(axis=0) if use.any() else obj.cloud[:, :2].mean(axis=0)
+                z_c = polar_from(origin, pose.theta, c_xy[None])[0]
+                R_c, sigma_c = self._R_camera(float(z_c[0]))
+                if z_l is not None and abs(z_l[0] - z_c[0]) > 3.0 * sigma_c + 0.05:
+                    # not the same surface (the camera lost the part the LiDAR sees):
+                    # leave those scan points to a LiDAR track of their own
+                    claimed &= ~mine
+                    z_l = R_l = lidar_pts = None
+                    use = np.ones(len(cbins), dtype=bool)
+                    c_xy = cpts.mean(axis=0) if len(cpts) else obj.cloud[:, :2].mean(axis=0)
+                    z_c = polar_from(origin, pose.theta, c_xy[None])[0]
+                if z_l is not None:
+                    xy_m = origin + z_l[0] * np.array(
+                        [math.cos(z_l[1] + pose.theta), math.sin(z_l[1] + pose.theta)]
+                    )
+                    cov_m = self._rb_cov_to_xy(z_l, R_l, pose.theta)
+                else:
+                    xy_m = c_xy
+                    cov_m = self._rb_cov_to_xy(z_c, R_c, pose.theta)
+                track = self._associate(xy_m, cov_m, updated)
+                if track is None:
+                    track = self._new_track(xy_m)
+                if z_l is not None:
+                    track.ekf.update(z_l, R_l, origin, pose.theta)
+                    track.lidar = True
+                    track.lidar_points = lidar_pts
+                track.ekf.update(z_c, R_c, origin, pose.theta)
+                track.camera = True
+                track.camera_sigma_m = sigma_c
+                track.cloud = self._correct(track, obj, c_xy, z_l, origin, pose)
+                track.hits += 1
+                track.misses = 0
+                updated.add(track.id)
+                associations[obj.instance] = track.id
+        elif len(pts):
+            claimed = self._claim_for_tracks(pts, origin, pose, plane, updated)
+
+        # what is left of the scan: LiDAR-only measurements
+        if scan is not None and (~claimed).any():
+            for cl in self._clusters_of(pts[~claimed], origin, pose):
+                R_l = self._R_lidar(len(cl.points))
+                cov = self._rb_cov_to_xy(cl.z, R_l, pose.theta)
+                track = self._associate(cl.centroid, cov, updated)
+                if track is None:
+                    track = self._new_track(cl.centroid)
+                track.ekf.update(cl.z, R_l, origin, pose.theta)
+                track.lidar = True
+                track.lidar_points = cl.points
+                track.hits += 1
+                track.misses = 0
+                updated.add(track.id)
+
+        self._count_misses(updated, pose, origin, scan is not None, objects is not None)
+        return FusionFrame(stamp, tuple(self._output(t) for t in self.tracks), associations)
+
+    def _bins(self, bearing: np.ndarray) -> np.ndarray:
+        return beam_bins(self.lidar, bearing)
+
+    def _camera_bins(
+        self, obj: CameraObject, origin: np.ndarray, pose: Pose2D
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The camera cloud's virtual scan over the ROI (or the whole cloud when the ROI is
+        empty), so that camera and LiDAR centroids are taken over the same beams."""
+        target = obj.cloud[obj.roi] if obj.roi.any() else obj.cloud
+        bins, pts, _ = virtual_scan(target, origin, pose.theta, self.lidar)
+        return bins, pts
+
+    def _claim_for_object(
+        self,
+        obj: CameraObject,
+        origin: np.ndarray,
+        pose: Pose2D,
+        polar: np.ndarray,
+        scan: LaserScan | None,
+    ) -> np.ndarray:
+        """Scan points inside the object's bearing interval (at the plane) and range gate."""
+        roi_xy = obj.cloud[obj.roi, :2]
+        pb = polar_from(origin, pose.theta, roi_xy)
+        margin = 2.0 * abs(scan.angle_increment) if scan is not None else 0.02
+        # bearings relative to the object's centre bearing, so intervals never wrap
+        rel = np.mod(pb[:, 1] - obj.z[1] + math.pi, 2 * math.pi) - math.pi
+        lo, hi = rel.min() - margin, rel.max() + margin
+        _, sigma = self._R_camera(float(obj.z[0]))
+        extent = float(pb[:, 0].max() - pb[:, 0].min())
+        gate = 3.0 * sigma + extent + 0.1
+        prel = np.mod(polar[:, 1] - obj.z[1] + math.pi, 2 * math.pi) - math.pi
+        return (prel >= lo) & (prel <= hi) & (np.abs(polar[:, 0] - obj.z[0]) <= gate)
+
+    def _claim_for_tracks(
+        self, pts: np.ndarray, origin: np.ndarray, pose: Pose2D, plane: float, updated: set[int]
+    ) -> np.ndarray:
+        """LiDAR-only frame: tracks take the scan points near their footprint."""
+        cfg = self.config
+        claimed = np.zeros(len(pts), dtype=bool)
+        best = np.full(len(pts), CLAIM_RADIUS_M)
+        owner = np.full(len(pts), -1)
+        for k, t in enumerate(self.tracks):
+            fp = t.plane_points(plane, cfg.roi_half_m)
+            if not len(fp):
+                continue
+            d, _ = cKDTree(fp).query(pts, distance_upper_bound=CLAIM_RADIUS_M)
+            better = d < best
+            best[better] = d[better]
+            owner[better] = k
+        for k in np.unique(owner[owner >= 0]):
+            t = self.tracks[int(k)]
+            mine = owner == k
+            if mine.sum() < cfg.cluster_min_points:
+                continue
+            p = pts[mine]
+            z = polar_from(origin, pose.theta, p.mean(axis=0)[None])[0]
+            t.ekf.update(z, self._R_lidar(len(p)), origin, pose.theta)
+            t.lidar = True
+            t.lidar_points = p
+            t.hits += 1
+            t.misses = 0
+            claimed |= mine
+            updated.add(t.id)
+        return claimed
+
+    def _clusters_of(self, pts: np.ndarray, origin: np.ndarray, pose: Pose2D) -> list[LidarCluster]:
+        """Group leftover scan points by proximity (single linkage at ``cluster_jump_m``)."""
+        if not len(pts):
+            return []
+        tree = cKDTree(pts)
+        pairs = tree.query_pairs(self.config.cluster_jump_m, output_type="ndarray")
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        n = len(pts)
+        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        _, lab = connected_components(g, directed=False)
+        out = []
+        for k in np.unique(lab):
+            p = pts[lab == k]
+            if len(p) < self.config.cluster_min_points:
+                continue
+            cen = p.mean(axis=0)
+            z = polar_from(origin, pose.theta, cen[None])[0]
+            near = float(polar_from(origin, pose.theta, p)[:, 0].min())
+            out.append(LidarCluster(p, cen, z, near))
+        return out
+
+    def _correct(
+        self,
+        track: _Track,
+        obj: CameraObject,
+        c: np.ndarray,
+        z_l: np.ndarray | None,
+        origin: np.ndarray,
+        pose: Pose2D,
+    ) -> np.ndarray:
+        """Complementary fusion: move the cloud so that the camera's measurement point ``c``
+        lands on the track's estimate (module docstring)."""
+        if not track.lidar:
+            return obj.cloud
+        o = obj.camera_xy
+        rc, bc = polar_from(o, 0.0, c[None])[0]
+        rp, bp = polar_from(o, 0.0, track.ekf.xy[None])[0]
+        if rc <= 1e-6:
+            return obj.cloud
+        s = rp / rc
+        if z_l is not None:
+            # keep the correction between the camera and this frame's LiDAR range
+            rl = polar_from(
+                o,
+                0.0,
+                (
+                    origin
+                    + z_l[0]
+                    * np.array([math.cos(z_l[1] + pose.theta), math.sin(z_l[1] + pose.theta)])
+                )[None],
+            )[0, 0]
+            s = float(np.clip(s, min(1.0, rl / rc), max(1.0, rl / rc)))
+        d = (bp - bc + math.pi) % (2 * math.pi) - math.pi
+        return complementary_correct(obj.cloud, o, obj.camera_z, s, d)
+
+    def _count_misses(
+        self, updated: set[int], pose: Pose2D, origin: np.ndarray, had_scan: bool, had_camera: bool
+    ) -> None:
+        cfg = self.config
+        keep = []
+        for t in self.tracks:
+            if t.id in updated:
+                keep.append(t)
+                continue
+            r, b = polar_from(origin, pose.theta, t.ekf.xy[None])[0]
+            in_view = had_camera and abs(b) < self.camera_fov_rad / 2 and r < cfg.max_range_m
+            lidar_view = had_scan and t.lidar and r < 0.9 * cfg.max_range_m
+            if in_view or lidar_view:
+                t.misses += 1
+            if t.misses < cfg.miss_limit:
+                keep.append(t)
+        self.tracks = keep
+
+    def _output(self, t: _Track) -> FusedTrack:
+        lo, hi = self.config.body_band_m
+        parts = []
+        if t.cloud is not None:
+            m = (t.cloud[:, 2] >= lo) & (t.cloud[:, 2] <= hi)
+            parts.append(t.cloud[m, :2])
+        if t.lidar_points is not None:
+            parts.append(t.lidar_points)
+        fp = np.concatenate(parts) if parts else np.zeros((0, 2))
+        plane = []
+        h = self.lidar.height_m
+        if t.cloud is not None and len(t.cloud):
+            m = np.abs(t.cloud[:, 2] - h) <= self.config.roi_half_m
+            if m.any():
+                plane.append(t.cloud[m])
+        if t.lidar_points is not None and len(t.lidar_points):
+            lp = t.lidar_points
+            plane.append(np.column_stack([lp, np.full(len(lp), h)]))
+        pp = np.concatenate(plane) if plane else np.zeros((0, 3))
+        return FusedTrack(t.id, t.ekf.xy, t.ekf.P, t.lidar, t.camera, t.cloud, fp, pp)

@@ -1,0 +1,226 @@
+"""Measurements for fusion: LiDAR clusters and camera obstacle clouds, in the world frame.
+
+LiDAR: the scan is cut into clusters wherever consecutive beams jump in range (or a beam has
+no return); scan points the static map explains (within ``static_tolerance_m`` of an occupied
+map cell) are dropped first, so what remains are obstacles the map does not know (the paper
+compares the LRF with the initial map). Each cluster gives its centroid as a range-bearing
+measurement from the LiDAR, and its nearest range (the near surface).
+
+Camera: each obstacle instance's pixels are back-projected with their depth (Eq. 6), moved to
+the world frame, gridded at 4 cm and radius-filtered (Fig. 5). The competitive measurement is
+the centroid of the points inside the ROI of +-12 cm about the LiDAR plane; an obstacle with
+no points there (entirely below or above the plane) is measured by its whole cloud's centroid
+and can only ever be a camera-only track.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from hetnav.config import FusionConfig
+from hetnav.perception.pointcloud import back_project_pixels, filter_cloud
+from hetnav.types import CameraIntrinsics, LaserScan, OccupancyGrid, Pose2D
+
+__all__ = [
+    "CameraObject",
+    "LidarCluster",
+    "StaticMapFilter",
+    "camera_objects",
+    "cluster_scan",
+    "polar_from",
+    "unexplained_points",
+]
+
+
+def polar_from(origin_xy: np.ndarray, heading: float, pts_xy: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` range [m] and bearing [rad, wrapped] of world points from a sensor at
+    ``origin_xy`` facing ``heading``."""
+    d = np.asarray(pts_xy, dtype=np.float64).reshape(-1, 2) - np.asarray(origin_xy)
+    r = np.hypot(d[:, 0], d[:, 1])
+    b = np.mod(np.arctan2(d[:, 1], d[:, 0]) - heading + np.pi, 2 * np.pi) - np.pi
+    return np.stack([r, b], axis=-1)
+
+
+class StaticMapFilter:
+    """Distance from world points to the nearest occupied cell of a static map."""
+
+    def __init__(self, grid: OccupancyGrid, tolerance_m: float) -> None:
+        self.grid = grid
+        self.tolerance_m = tolerance_m
+        occ = grid.occupied()
+        self._dist = (
+            ndimage.distance_transform_edt(~occ) * grid.resolution
+            if occ.any()
+            else np.full(occ.shape, np.inf)
+        )
+
+    def explained(self, pts_xy: np.ndarray) -> np.ndarray:
+        """``(N,) bool``: points within ``tolerance_m`` of the map's occupied cells (points
+        off the map count as unexplained)."""
+        cells = self.grid.world_to_cell(pts_xy)
+        inside = self.grid.in_bounds(cells)
+        out = np.zeros(len(cells), dtype=bool)
+        c = cells[inside]
+        # distance from the cell centre, less half a cell diagonal (the cell's extent)
+        d = self._dist[c[:, 1], c[:, 0]] - self.grid.resolution * math.sqrt(0.5)
+        out[inside] = d <= self.tolerance_m
+        return out
+
+
+def unexplained_points(
+    scan: LaserScan, pose: Pose2D, T_base_lidar: np.ndarray, static: StaticMapFilter | None
+) -> np.ndarray:
+    """World points ``(K, 2)`` of the valid returns that ``static`` does not explain."""
+    r = scan.ranges.astype(np.float64)
+    ang = scan.angles + pose.theta
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    ox = pose.x + c * T_base_lidar[0, 3] - s * T_base_lidar[1, 3]
+    oy = pose.y + s * T_base_lidar[0, 3] + c * T_base_lidar[1, 3]
+    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    pts = np.stack([ox + r[valid] * np.cos(ang[valid]), oy + r[valid] * np.sin(ang[valid])], -1)
+    if static is not None and len(pts):
+        pts = pts[~static.explained(pts)]
+    return pts
+
+
+@dataclass(frozen=True)
+class LidarCluster:
+    """A group of consecutive scan points: ``points (K, 2)`` world [m]."""
+
+    points: np.ndarray
+    centroid: np.ndarray  # (2,) world
+    z: np.ndarray  # (2,) range, bearing of the centroid from the LiDAR
+    near_range_m: float  # nearest point's range
+
+
+def cluster_scan(
+    scan: LaserScan,
+    pose: Pose2D,
+    T_base_lidar: np.ndarray,
+    config: FusionConfig,
+    static: StaticMapFilter | None = None,
+) -> list[LidarCluster]:
+    """Clusters of scan points not explained by ``static``, for a robot at ``pose``."""
+    r = scan.ranges.astype(np.float64)
+    ang = scan.angles + pose.theta
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    ox = pose.x + c * T_base_lidar[0, 3] - s * T_base_lidar[1, 3]
+    oy = pose.y + s * T_base_lidar[0, 3] + c * T_base_lidar[1, 3]
+    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    pts = np.stack([ox + r * np.cos(ang), oy + r * np.sin(ang)], axis=-1)
+    pts[~valid] = np.nan
+    if static is not None and valid.any():
+        expl = np.zeros(len(r), dtype=bool)
+        expl[valid] = static.explained(pts[valid])
+        valid &= ~expl
+    n = len(r)
+    # break between consecutive beams on a jump, adaptive to range and beam spacing
+    nxt = np.roll(np.arange(n), -1)
+    gap = np.abs(r - r[nxt]) > config.cluster_jump_m + 2.0 * np.abs(scan.angle_increment) * r
+    link = valid & valid[nxt] & ~gap
+    full_circle = abs(abs(scan.angle_increment) * n - 2 * math.pi) < 1e-6
+    if not full_circle:
+        link[-1] = False
+    clusters: list[list[int]] = []
+    current: list[int] = []
+    for i in range(n):
+        if valid[i]:
+            current.append(i)
+        if not link[i] and current:
+            clusters.append(current)
+            current = []
+    if current:
+        clusters.append(current)
+    if (
+        full_circle
+        and len(clusters) > 1
+        and link[-1]
+        and clusters[-1][-1] == n - 1
+        and clusters[0][0] == 0
+    ):
+        clusters[0] = clusters.pop() + clusters[0]
+    out = []
+    origin = np.array([ox, oy])
+    for idx in clusters:
+        if len(idx) < config.cluster_min_points:
+            continue
+        p = pts[idx]
+        cen = p.mean(axis=0)
+        z = polar_from(origin, pose.theta, cen[None])[0]
+        out.append(LidarCluster(p, cen, z, float(r[idx].min())))
+    return out
+
+
+@dataclass(frozen=True)
+class CameraObject:
+    """One obstacle seen by the camera, its filtered cloud in the world frame.
+
+    cloud : (N, 3) world points after gridding and the radius filter
+    roi : (N,) bool, points within the ROI about the LiDAR plane
+    z : (2,) range, bearing (from the LiDAR) of the ROI centroid, or of the whole cloud's
+        horizontal centroid when the ROI is empty
+    in_plane : whether the ROI holds points (the LiDAR plane crosses the obstacle)
+    camera_xy : (2,) the camera centre, where the cloud's viewing rays start
+    camera_z : height of the camera centre [m]
+    instance : the label of the pixels it came from
+    """
+
+    cloud: np.ndarray
+    roi: np.ndarray
+    z: np.ndarray
+    in_plane: bool
+    depth_m: float
+    camera_xy: np.ndarray
+    camera_z: float
+    instance: int
+
+
+def camera_objects(
+    depth: np.ndarray,
+    instances: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_world_camera: np.ndarray,
+    pose: Pose2D,
+    T_base_lidar: np.ndarray,
+    config: FusionConfig,
+) -> list[CameraObject]:
+    """Filtered world clouds of every instance (``instances (H, W)`` values >= 0)."""
+    inst = np.asarray(instances)
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    lx = pose.x + c * T_base_lidar[0, 3] - s * T_base_lidar[1, 3]
+    ly = pose.y + s * T_base_lidar[0, 3] + c * T_base_lidar[1, 3]
+    lidar_origin = np.array([lx, ly])
+    plane = T_base_lidar[2, 3]
+    out = []
+    ids = np.unique(inst[inst >= 0])
+    for i in ids:
+        mask = inst == i
+        raw = back_project_pixels(depth, mask, intrinsics, T_world_camera)
+        if len(raw) == 0:
+            continue
+        cloud = filter_cloud(raw, config.grid_m, config.radius_m, config.min_neighbors)
+        if len(cloud) < config.min_cloud_points:
+            continue
+        roi = np.abs(cloud[:, 2] - plane) <= config.roi_half_m
+        target = cloud[roi] if roi.any() else cloud
+        z = polar_from(lidar_origin, pose.theta, target[:, :2].mean(axis=0)[None])[0]
+        if z[0] > config.max_range_m:
+            continue
+        d = np.asarray(depth)[mask]
+        out.append(
+            CameraObject(
+                cloud=cloud,
+                roi=roi,
+                z=z,
+                in_plane=bool(roi.any()),
+                depth_m=float(np.median(d[d > 0])) if (d > 0).any() else float(z[0]),
+                camera_xy=T_world_camera[:2, 3].copy(),
+                camera_z=float(T_world_camera[2, 3]),
+                instance=int(i),
+            )
+        )
+    return out

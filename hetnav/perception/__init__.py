@@ -1,0 +1,1 @@
+"""Perception: segmentation, monocular depth, point clouds (numpy in, numpy out)."""

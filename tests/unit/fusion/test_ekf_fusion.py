@@ -1,0 +1,125 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hetnav.config import FusionConfig, LidarConfig
+from hetnav.fusion.ekf import RangeBearingEKF
+from hetnav.fusion.fuser import HeterogeneousFusion, complementary_correct
+from hetnav.fusion.measurements import CameraObject, polar_from
+from hetnav.types import LaserScan, Pose2D
+
+
+@given(st.floats(0.01, 1.0), st.floats(0.01, 1.0), st.floats(1.0, 5.0), st.floats(-0.5, 0.5))
+def test_range_update_equals_the_1d_closed_form(sp, sr, r0, dz):
+    """Straight ahead, the range component is a 1-D Kalman update: K = P / (P + R)."""
+    f = RangeBearingEKF(np.array([r0, 0.0]), 1.0)
+    f.f.P = np.diag([sp**2, 1e-6])
+    R = np.diag([sr**2, 1e-6])
+    f.update(np.array([r0 + dz, 0.0]), R, np.zeros(2), 0.0)
+    K = sp**2 / (sp**2 + sr**2)
+    assert f.xy[0] == pytest.approx(r0 + K * dz, abs=1e-9)
+    assert f.P[0, 0] == pytest.approx((1 - K) * sp**2, rel=1e-9)
+    # posterior between prior and measurement, variance below both
+    lo, hi = sorted((r0, r0 + dz))
+    assert lo - 1e-12 <= f.xy[0] <= hi + 1e-12
+    assert f.P[0, 0] <= min(sp**2, sr**2) + 1e-15
+
+
+def test_bearing_residual_is_wrapped():
+    f = RangeBearingEKF(np.array([-3.0, 0.01]), 0.5)
+    before = f.xy.copy()
+    # a bearing of -pi + 0.003 is the same direction as pi - 0.003
+    f.update(np.array([3.0, -math.pi + 0.003]), np.diag([0.01, 0.001]), np.zeros(2), 0.0)
+    assert np.linalg.norm(f.xy - before) < 0.05
+
+
+def _wall_cloud(x_m: float, half_w: float = 0.3) -> np.ndarray:
+    ys = np.arange(-half_w, half_w + 1e-9, 0.04)
+    zs = np.arange(0.02, 1.0, 0.04)
+    yy, zz = np.meshgrid(ys, zs)
+    return np.column_stack([np.full(yy.size, x_m), yy.ravel(), zz.ravel()])
+
+
+def _object(cloud, camera_xy=(0.2, 0.0), camera_z=0.5, plane=0.3, roi=0.12):
+    m = np.abs(cloud[:, 2] - plane) <= roi
+    c = cloud[m, :2].mean(axis=0) if m.any() else cloud[:, :2].mean(axis=0)
+    return CameraObject(
+        cloud=cloud,
+        roi=m,
+        z=polar_from(np.zeros(2), 0.0, c[None])[0],
+        in_plane=bool(m.any()),
+        depth_m=float(c[0]),
+        camera_xy=np.asarray(camera_xy, float),
+        camera_z=camera_z,
+        instance=0,
+    )
+
+
+def _scan_of_wall(x_m: float, half_w: float, lidar: LidarConfig) -> LaserScan:
+    ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams)
+    r = np.full(lidar.beams, np.inf)
+    hit = (np.abs(x_m * np.tan(ang)) <= half_w) & (np.abs(ang) < math.pi / 2)
+    r[hit] = x_m / np.cos(ang[hit])
+    return LaserScan(
+        r, lidar.angle_min, lidar.angle_increment, lidar.range_min_m, lidar.range_max_m
+    )
+
+
+def test_complementary_fusion_moves_a_shifted_cloud_back_onto_ground_truth():
+    lidar = LidarConfig(sigma_m=0.0)
+    truth = _wall_cloud(3.0)
+    # the camera sees it 12 % too far: monocular depth errs along the rays
+    cam = complementary_correct(truth, np.array([0.2, 0.0]), 0.5, 1.12, 0.0)
+    fusion = HeterogeneousFusion(FusionConfig(), lidar, lambda r: 0.1 * r)
+    out = fusion.update(0.0, Pose2D(0, 0, 0), _scan_of_wall(3.0, 0.3, lidar), [_object(cam)])
+    (t,) = out.tracks
+    assert t.lidar and t.camera
+    before = np.abs(cam[:, 0] - 3.0).mean()
+    after = np.abs(t.cloud[:, 0] - 3.0).mean()
+    assert before > 0.3
+    assert after < 0.01
+    # toward the LiDAR, never away: every point's range shrank
+    r_cam = np.hypot(cam[:, 0] - 0.2, cam[:, 1])
+    r_fix = np.hypot(t.cloud[:, 0] - 0.2, t.cloud[:, 1])
+    assert (r_fix <= r_cam + 1e-9).all()
+
+
+def test_fused_estimate_lies_between_lidar_and_camera_with_smaller_variance():
+    lidar = LidarConfig(sigma_m=0.0)
+    truth = _wall_cloud(2.0, 0.25)
+    cam = complementary_correct(truth, np.array([0.2, 0.0]), 0.5, 0.9, 0.0)
+    sigma_c = 0.2
+    fusion = HeterogeneousFusion(FusionConfig(init_sigma_m=100.0), lidar, lambda r: sigma_c)
+    out = fusion.update(0.0, Pose2D(0, 0, 0), _scan_of_wall(2.0, 0.25, lidar), [_object(cam)])
+    (t,) = out.tracks
+    cam_x = _object(cam).z[0]
+    assert min(cam_x, 2.0) - 1e-9 <= t.xy[0] <= max(cam_x, 2.0) + 1e-9
+    assert t.cov[0, 0] < min(sigma_c**2, FusionConfig().lidar_sigma_m ** 2 + 0.01**2)
+
+
+@pytest.mark.parametrize("z_band", [(0.02, 0.15), (0.45, 0.55)])
+def test_obstacles_off_the_scan_plane_are_camera_only_with_the_camera_sigma(z_band):
+    lidar = LidarConfig(sigma_m=0.0)
+    cloud = _wall_cloud(2.0)
+    cloud = cloud[(cloud[:, 2] >= z_band[0]) & (cloud[:, 2] <= z_band[1])]
+    obj = _object(cloud)
+    sigma_c = 0.15
+    fused = HeterogeneousFusion(FusionConfig(init_sigma_m=1e3), lidar, lambda r: sigma_c)
+    camera = HeterogeneousFusion(FusionConfig(init_sigma_m=1e3), lidar, lambda r: sigma_c)
+    empty = LaserScan(
+        np.full(lidar.beams, np.inf),
+        lidar.angle_min,
+        lidar.angle_increment,
+        lidar.range_min_m,
+        lidar.range_max_m,
+    )
+    a = fused.update(0.0, Pose2D(0, 0, 0), empty, [obj])
+    b = camera.update(0.0, Pose2D(0, 0, 0), None, [obj])
+    (ta,), (tb,) = a.tracks, b.tracks
+    assert ta.camera_only and not ta.lidar
+    assert np.allclose(ta.xy, tb.xy) and np.allclose(ta.cov, tb.cov)
+    assert ta.cov[0, 0] == pytest.approx(sigma_c**2, rel=0.01)
+    assert np.array_equal(ta.cloud, obj.cloud)  # no LiDAR, no correction

@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hetnav.perception.pointcloud import (
+    filter_cloud,
+    radius_outlier_mask,
+    voxel_downsample,
+)
+
+clouds = st.integers(0, 2**31 - 1).map(
+    lambda s: (
+        np.random.default_rng(s).normal(size=(int(np.random.default_rng(s).integers(1, 600)), 3))
+        * 0.2
+    )
+)
+
+
+@given(clouds)
+def test_gridding_is_idempotent_reduces_and_keeps_each_mean_in_its_cell(pts):
+    g = voxel_downsample(pts)
+    assert len(g) <= len(pts)
+    cells_in = {tuple(c) for c in np.floor(pts / 0.04).astype(int)}
+    cells_out = [tuple(c) for c in np.floor(g / 0.04).astype(int)]
+    assert len(set(cells_out)) == len(cells_out) == len(cells_in)
+    assert set(cells_out) == cells_in
+    again = voxel_downsample(g)
+    assert np.allclose(again, g, atol=1e-12)
+
+
+def test_gridding_means_by_hand():
+    pts = np.array([[0.01, 0.01, 0.01], [0.03, 0.01, 0.01], [0.05, 0.0, 0.0], [-0.01, 0, 0]])
+    g = voxel_downsample(pts)
+    assert np.allclose(g, [[-0.01, 0, 0], [0.02, 0.01, 0.01], [0.05, 0, 0]])
+
+
+@given(clouds, st.floats(0.02, 0.2), st.floats(0.0, 0.1))
+def test_radius_filter_is_monotone_in_radius(pts, r, dr):
+    a = radius_outlier_mask(pts, r, 5)
+    b = radius_outlier_mask(pts, r + dr, 5)
+    assert not (a & ~b).any()
+
+
+def test_radius_filter_counts_others_strictly_inside():
+    ring = np.array(
+        [
+            [0.12 * np.cos(a), 0.12 * np.sin(a), 0.0]
+            for a in np.linspace(0, 2 * np.pi, 17, endpoint=False)
+        ]
+    )
+    centre = np.zeros((1, 3))
+    assert radius_outlier_mask(np.vstack([centre, ring[:16] * 0.99999]))[0]
+    assert not radius_outlier_mask(np.vstack([centre, ring[:15] * 0.99999]))[0]
+    assert not radius_outlier_mask(np.vstack([centre, ring[:16]]))[0]  # exactly r: not within
+
+
+def test_matches_open3d_point_for_point():
+    o3d = pytest.importorskip("open3d", reason="open3d-cpu is an optional test dependency")
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        pts = rng.random((4000, 3)) * 0.8
+        # Open3D computes the cell in float32: keep clear of cell boundaries, where float32
+        # and float64 may round a point into different cells
+        frac = np.mod(pts / 0.04, 1.0)
+        pts = pts[((frac > 1e-4) & (frac < 1 - 1e-4)).all(axis=1)]
+        ours = voxel_downsample(pts)
+        t = o3d.t.geometry.PointCloud(o3d.core.Tensor(pts)).voxel_down_sample(0.04)
+        theirs = t.point.positions.numpy()
+
+        # pair the two outputs by cell (sorting by coordinates would be fragile)
+        def by_cell(p):
+            k = np.floor(p / 0.04).astype(np.int64)
+            return p[np.lexsort(k.T[::-1])]
+
+        a, b = by_cell(ours), by_cell(theirs)
+        assert a.shape == b.shape and np.abs(a - b).max() < 1e-6
+        keep = radius_outlier_mask(ours, 0.12, 15)
+        legacy = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ours))
+        _, idx = legacy.remove_radius_outlier(nb_points=16, radius=0.12)
+        assert set(np.flatnonzero(keep)) == set(idx)
+    # the legacy grid is anchored at the cloud's minimum minus half a voxel: different cells
+    leg = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(0.04)
+    assert len(leg.points) != len(ours) or not np.allclose(
+        np.sort(np.asarray(leg.points), axis=0), np.sort(ours, axis=0)
+    )
+
+
+def test_filter_cloud_removes_isolated_points():
+    rng = np.random.default_rng(0)
+    blob = rng.normal(size=(3000, 3)) * 0.05
+    far = np.array([[2.0, 2.0, 2.0]])
+    out = filter_cloud(np.vstack([blob, far]))
+    assert len(out) > 10
+    assert np.linalg.norm(out - far, axis=1).min() > 1.0
