@@ -49,10 +49,11 @@ from hetnav.config import FusionConfig, LidarConfig
 from hetnav.fusion.ekf import RangeBearingEKF
 from hetnav.fusion.measurements import (
     CameraObject,
-    LidarCluster,
     StaticMapFilter,
+    cluster_scan,
+    lidar_origin,
     polar_from,
-    unexplained_points,
+    scan_points,
 )
 from hetnav.types import LaserScan, Pose2D
 
@@ -227,11 +228,6 @@ class HeterogeneousFusion:
         self._stamp: float | None = None
 
     # -- helpers ----------------------------------------------------------------------------
-    def _lidar_origin(self, pose: Pose2D) -> np.ndarray:
-        c, s = math.cos(pose.theta), math.sin(pose.theta)
-        t = self.T_base_lidar[:2, 3]
-        return np.array([pose.x + c * t[0] - s * t[1], pose.y + s * t[0] + c * t[1]])
-
     def _R_lidar(self, n_points: int) -> np.ndarray:
         c = self.config
         sr = math.sqrt(c.lidar_sigma_m**2 / max(n_points, 1) + 0.01**2)
@@ -281,13 +277,13 @@ class HeterogeneousFusion:
         self._stamp = stamp
         for t in self.tracks:
             t.ekf.predict(dt, cfg.process_sigma_m_per_s)
-        origin = self._lidar_origin(pose)
+        origin = lidar_origin(pose, self.T_base_lidar)
         plane = float(self.T_base_lidar[2, 3])
 
         # unexplained scan points (single points too: a thin leg far away is one beam)
-        pts = np.zeros((0, 2))
+        beams, pts = np.zeros(0, int), np.zeros((0, 2))
         if scan is not None:
-            pts = unexplained_points(scan, pose, self.T_base_lidar, self.static)
+            beams, pts = scan_points(scan, pose, self.T_base_lidar, self.static)
         claimed = np.zeros(len(pts), dtype=bool)
         updated: set[int] = set()
         associations: dict[int, int] = {}
@@ -352,7 +348,10 @@ class HeterogeneousFusion:
 
         # what is left of the scan: LiDAR-only measurements
         if scan is not None and (~claimed).any():
-            for cl in self._clusters_of(pts[~claimed], origin, pose):
+            leftover = cluster_scan(
+                scan, pose, self.T_base_lidar, cfg, self.static, exclude=beams[claimed]
+            )
+            for cl in leftover:
                 R_l = self._R_lidar(len(cl.points))
                 cov = self._rb_cov_to_xy(cl.z, R_l, pose.theta)
                 track = self._associate(cl.centroid, cov, updated)
@@ -432,29 +431,6 @@ class HeterogeneousFusion:
             claimed |= mine
             updated.add(t.id)
         return claimed
-
-    def _clusters_of(self, pts: np.ndarray, origin: np.ndarray, pose: Pose2D) -> list[LidarCluster]:
-        """Group leftover scan points by proximity (single linkage at ``cluster_jump_m``)."""
-        if not len(pts):
-            return []
-        tree = cKDTree(pts)
-        pairs = tree.query_pairs(self.config.cluster_jump_m, output_type="ndarray")
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        n = len(pts)
-        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-        _, lab = connected_components(g, directed=False)
-        out = []
-        for k in np.unique(lab):
-            p = pts[lab == k]
-            if len(p) < self.config.cluster_min_points:
-                continue
-            cen = p.mean(axis=0)
-            z = polar_from(origin, pose.theta, cen[None])[0]
-            near = float(polar_from(origin, pose.theta, p)[:, 0].min())
-            out.append(LidarCluster(p, cen, z, near))
-        return out
 
     def _correct(
         self,

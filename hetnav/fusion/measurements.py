@@ -31,8 +31,9 @@ __all__ = [
     "StaticMapFilter",
     "camera_objects",
     "cluster_scan",
+    "lidar_origin",
     "polar_from",
-    "unexplained_points",
+    "scan_points",
 ]
 
 
@@ -71,20 +72,28 @@ class StaticMapFilter:
         return out
 
 
-def unexplained_points(
+def lidar_origin(pose: Pose2D, T_base_lidar: np.ndarray) -> np.ndarray:
+    """``(2,)`` world position of the LiDAR of a robot at ``pose``."""
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    t = np.asarray(T_base_lidar)[:2, 3]
+    return np.array([pose.x + c * t[0] - s * t[1], pose.y + s * t[0] + c * t[1]])
+
+
+def scan_points(
     scan: LaserScan, pose: Pose2D, T_base_lidar: np.ndarray, static: StaticMapFilter | None
-) -> np.ndarray:
-    """World points ``(K, 2)`` of the valid returns that ``static`` does not explain."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """The valid returns that ``static`` does not explain: their beam indices ``(K,)`` and
+    world points ``(K, 2)``."""
     r = scan.ranges.astype(np.float64)
     ang = scan.angles + pose.theta
-    c, s = math.cos(pose.theta), math.sin(pose.theta)
-    ox = pose.x + c * T_base_lidar[0, 3] - s * T_base_lidar[1, 3]
-    oy = pose.y + s * T_base_lidar[0, 3] + c * T_base_lidar[1, 3]
+    o = lidar_origin(pose, T_base_lidar)
     valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
-    pts = np.stack([ox + r[valid] * np.cos(ang[valid]), oy + r[valid] * np.sin(ang[valid])], -1)
+    beams = np.flatnonzero(valid)
+    pts = np.stack([o[0] + r[beams] * np.cos(ang[beams]), o[1] + r[beams] * np.sin(ang[beams])], -1)
     if static is not None and len(pts):
-        pts = pts[~static.explained(pts)]
-    return pts
+        keep = ~static.explained(pts)
+        beams, pts = beams[keep], pts[keep]
+    return beams, pts
 
 
 @dataclass(frozen=True)
@@ -103,22 +112,20 @@ def cluster_scan(
     T_base_lidar: np.ndarray,
     config: FusionConfig,
     static: StaticMapFilter | None = None,
+    exclude: np.ndarray | None = None,
 ) -> list[LidarCluster]:
-    """Clusters of scan points not explained by ``static``, for a robot at ``pose``."""
+    """Clusters of scan points not explained by ``static`` (nor listed in ``exclude``, a set
+    of beam indices), for a robot at ``pose``: runs of consecutive beams, cut where the range
+    jumps by more than ``cluster_jump_m`` plus twice the beam spacing at that range."""
     r = scan.ranges.astype(np.float64)
-    ang = scan.angles + pose.theta
-    c, s = math.cos(pose.theta), math.sin(pose.theta)
-    ox = pose.x + c * T_base_lidar[0, 3] - s * T_base_lidar[1, 3]
-    oy = pose.y + s * T_base_lidar[0, 3] + c * T_base_lidar[1, 3]
-    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
-    pts = np.stack([ox + r * np.cos(ang), oy + r * np.sin(ang)], axis=-1)
-    pts[~valid] = np.nan
-    if static is not None and valid.any():
-        expl = np.zeros(len(r), dtype=bool)
-        expl[valid] = static.explained(pts[valid])
-        valid &= ~expl
     n = len(r)
-    # break between consecutive beams on a jump, adaptive to range and beam spacing
+    beams, pts_k = scan_points(scan, pose, T_base_lidar, static)
+    valid = np.zeros(n, dtype=bool)
+    valid[beams] = True
+    if exclude is not None and len(exclude):
+        valid[np.asarray(exclude, dtype=int)] = False
+    pts = np.full((n, 2), np.nan)
+    pts[beams] = pts_k
     nxt = np.roll(np.arange(n), -1)
     gap = np.abs(r - r[nxt]) > config.cluster_jump_m + 2.0 * np.abs(scan.angle_increment) * r
     link = valid & valid[nxt] & ~gap
@@ -135,16 +142,11 @@ def cluster_scan(
             current = []
     if current:
         clusters.append(current)
-    if (
-        full_circle
-        and len(clusters) > 1
-        and link[-1]
-        and clusters[-1][-1] == n - 1
-        and clusters[0][0] == 0
-    ):
+    wraps = full_circle and len(clusters) > 1 and link[-1]
+    if wraps and clusters[-1][-1] == n - 1 and clusters[0][0] == 0:
         clusters[0] = clusters.pop() + clusters[0]
     out = []
-    origin = np.array([ox, oy])
+    origin = lidar_origin(pose, T_base_lidar)
     for idx in clusters:
         if len(idx) < config.cluster_min_points:
             continue
@@ -190,10 +192,7 @@ def camera_objects(
 ) -> list[CameraObject]:
     """Filtered world clouds of every instance (``instances (H, W)`` values >= 0)."""
     inst = np.asarray(instances)
-    c, s = math.cos(pose.theta), math.sin(pose.theta)
-    lx = pose.x + c * T_base_lidar[0, 3] - s * T_base_lidar[1, 3]
-    ly = pose.y + s * T_base_lidar[0, 3] + c * T_base_lidar[1, 3]
-    lidar_origin = np.array([lx, ly])
+    origin = lidar_origin(pose, T_base_lidar)
     plane = T_base_lidar[2, 3]
     out = []
     ids = np.unique(inst[inst >= 0])
@@ -207,7 +206,7 @@ def camera_objects(
             continue
         roi = np.abs(cloud[:, 2] - plane) <= config.roi_half_m
         target = cloud[roi] if roi.any() else cloud
-        z = polar_from(lidar_origin, pose.theta, target[:, :2].mean(axis=0)[None])[0]
+        z = polar_from(origin, pose.theta, target[:, :2].mean(axis=0)[None])[0]
         if z[0] > config.max_range_m:
             continue
         d = np.asarray(depth)[mask]

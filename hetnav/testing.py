@@ -1,0 +1,31 @@
+"""Test support shared by hetnav's suites (and usable from users' own): hypothesis profiles.
+
+* ``ci``: derandomized, enough examples to matter, within CI's budget;
+* ``dev``: a fast local loop;
+* ``thorough``: nightly-sized.
+
+Choose with ``HYPOTHESIS_PROFILE``; each suite names its own default.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["load_hypothesis_profile"]
+
+
+def load_hypothesis_profile(default: str) -> str:
+    """Register the profiles once and load ``$HYPOTHESIS_PROFILE`` (else ``default``)."""
+    from hypothesis import HealthCheck, settings
+
+    slow = [HealthCheck.too_slow]
+    settings.register_profile(
+        "ci", max_examples=50, deadline=None, derandomize=True, suppress_health_check=slow
+    )
+    settings.register_profile("dev", max_examples=20, deadline=None)
+    settings.register_profile(
+        "thorough", max_examples=2000, deadline=None, suppress_health_check=slow
+    )
+    name = os.environ.get("HYPOTHESIS_PROFILE", default)
+    settings.load_profile(name)
+    return name
