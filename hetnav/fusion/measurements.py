@@ -22,7 +22,8 @@ import numpy as np
 from scipy import ndimage
 
 from hetnav.config import FusionConfig
-from hetnav.perception.pointcloud import back_project_pixels, filter_cloud
+from hetnav.geometry import back_project, transform_points
+from hetnav.perception.pointcloud import filter_cloud
 from hetnav.types import CameraIntrinsics, LaserScan, OccupancyGrid, Pose2D
 
 __all__ = [
@@ -195,13 +196,22 @@ def camera_objects(
     origin = lidar_origin(pose, T_base_lidar)
     plane = T_base_lidar[2, 3]
     out = []
-    ids = np.unique(inst[inst >= 0])
-    for i in ids:
-        mask = inst == i
-        raw = back_project_pixels(depth, mask, intrinsics, T_world_camera)
-        if len(raw) == 0:
-            continue
-        cloud = filter_cloud(raw, config.grid_m, config.radius_m, config.min_neighbors)
+    d_all = np.asarray(depth)
+    sel = (inst >= 0) & (d_all > 0) & np.isfinite(d_all)
+    v, u = np.nonzero(sel)
+    if not len(v):
+        return out
+    ids = inst[v, u]
+    order = np.argsort(ids, kind="stable")
+    v, u, ids = v[order], u[order], ids[order]
+    # every obstacle pixel back-projected at once (Eq. 6), then split per instance
+    cam = back_project(np.stack([u, v], axis=-1), d_all[v, u], intrinsics)
+    world = transform_points(T_world_camera, cam)
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    ends = np.r_[starts[1:], len(ids)]
+    for a, b in zip(starts, ends, strict=True):
+        i = int(ids[a])
+        cloud = filter_cloud(world[a:b], config.grid_m, config.radius_m, config.min_neighbors)
         if len(cloud) < config.min_cloud_points:
             continue
         roi = np.abs(cloud[:, 2] - plane) <= config.roi_half_m
@@ -209,17 +219,16 @@ def camera_objects(
         z = polar_from(origin, pose.theta, target[:, :2].mean(axis=0)[None])[0]
         if z[0] > config.max_range_m:
             continue
-        d = np.asarray(depth)[mask]
         out.append(
             CameraObject(
                 cloud=cloud,
                 roi=roi,
                 z=z,
                 in_plane=bool(roi.any()),
-                depth_m=float(np.median(d[d > 0])) if (d > 0).any() else float(z[0]),
+                depth_m=float(np.median(cam[a:b, 2])),
                 camera_xy=T_world_camera[:2, 3].copy(),
                 camera_z=float(T_world_camera[2, 3]),
-                instance=int(i),
+                instance=i,
             )
         )
     return out

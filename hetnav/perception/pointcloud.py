@@ -42,6 +42,7 @@ RADIUS_M = 0.12  # paper: neighbours within 12 cm
 MIN_NEIGHBORS = 15  # paper: more than 15 neighbouring points
 
 _OFFSET = 1 << 20  # keys are packed as 21-bit fields: |floor(p / cell)| < 2^20 cells
+DENSE_CELLS_MAX = 4_000_000  # clouds spanning fewer cells are gridded with a dense index
 
 
 def back_project_pixels(
@@ -111,7 +112,21 @@ def voxel_downsample(points: np.ndarray, voxel: float = GRID_M) -> np.ndarray:
         return np.zeros((0, 3))
     if not np.isfinite(pts).all():
         pts = pts[np.isfinite(pts).all(axis=1)]
-    return _voxel_means(pts, float(voxel))
+    k = np.floor(pts / voxel).astype(np.int64)
+    kmin = k.min(axis=0)
+    d = k - kmin
+    dims = d.max(axis=0) + 1
+    if int(np.prod(dims)) > DENSE_CELLS_MAX:
+        return _voxel_means(pts, float(voxel))  # a wide cloud: sort by cell instead
+    # a dense cell index in (x, y, z) order: the same order as sorting packed cell keys
+    lin = (d[:, 0] * dims[1] + d[:, 1]) * dims[2] + d[:, 2]
+    n_cells = int(np.prod(dims))
+    count = np.bincount(lin, minlength=n_cells)
+    occupied = np.flatnonzero(count)
+    out = np.empty((len(occupied), 3))
+    for axis in range(3):
+        out[:, axis] = np.bincount(lin, weights=pts[:, axis], minlength=n_cells)[occupied]
+    return out / count[occupied, None]
 
 
 @numba.njit(cache=True)
