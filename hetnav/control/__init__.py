@@ -1,0 +1,5 @@
+"""Path following."""
+
+from hetnav.control.pure_pursuit import PurePursuit, PurePursuitConfig
+
+__all__ = ["PurePursuit", "PurePursuitConfig"]

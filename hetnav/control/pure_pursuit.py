@@ -1,0 +1,149 @@
+"""Pure-pursuit path following for a differential-drive robot (Coulter, CMU-RI-TR-92-01).
+
+The robot steers along the circular arc through a look-ahead point on the path: with the point
+at ``(x_l, y_l)`` in the robot's frame and ``L^2 = x_l^2 + y_l^2``, the arc's curvature is
+``k = 2 y_l / L^2`` and the command is ``w = k v``. The look-ahead distance grows with speed
+(``L = clip(lookahead_time_s * v, lookahead_min_m, lookahead_max_m)``, as nav2's regulated
+pure pursuit); speed is regulated down on tight curvature and on approach to the goal, and a
+heading error beyond ``rotate_in_place_rad`` turns the robot on the spot first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hetnav.types import Pose2D
+
+__all__ = ["PurePursuit", "PurePursuitConfig"]
+
+
+@dataclass(frozen=True)
+class PurePursuitConfig:
+    v_max: float = 0.5  # [m/s]
+    w_max: float = 1.5  # [rad/s]
+    lookahead_time_s: float = 1.5
+    lookahead_min_m: float = 0.35
+    lookahead_max_m: float = 1.0
+    curvature_slowdown_radius_m: float = 0.6  # below this turning radius, slow down
+    approach_distance_m: float = 0.8  # slow down within this distance of the goal
+    min_approach_speed: float = 0.08  # [m/s]
+    rotate_in_place_rad: float = 0.9
+    goal_tolerance_m: float = 0.2
+
+    def __post_init__(self) -> None:
+        for f in (
+            "v_max",
+            "w_max",
+            "lookahead_time_s",
+            "lookahead_min_m",
+            "lookahead_max_m",
+            "curvature_slowdown_radius_m",
+            "approach_distance_m",
+            "goal_tolerance_m",
+        ):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{f}: must be > 0, got {v}")
+        if self.lookahead_max_m < self.lookahead_min_m:
+            raise ValueError("lookahead_max_m: must be >= lookahead_min_m")
+
+
+class PurePursuit:
+    """Follows a polyline path ``(K, 2)`` [m]; :meth:`command` returns ``(v, w)``."""
+
+    def __init__(self, path: np.ndarray, config: PurePursuitConfig | None = None) -> None:
+        self.config = config or PurePursuitConfig()
+        self.set_path(path)
+        self._v = 0.0
+
+    def set_path(self, path: np.ndarray) -> None:
+        p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+        if len(p) == 0:
+            raise ValueError("path must have at least one point")
+        if len(p) == 1:
+            p = np.vstack([p, p])
+        self.path = p
+        seg = np.diff(p, axis=0)
+        self._seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        self._cum = np.r_[0.0, np.cumsum(self._seg_len)]
+        self._progress = 0.0  # arc length of the robot's projection, never decreasing
+
+    @property
+    def length_m(self) -> float:
+        return float(self._cum[-1])
+
+    def _project(self, xy: np.ndarray) -> float:
+        """Arc length of the closest point of the path ahead of the current progress."""
+        p = self.path
+        best_s, best_d = self._progress, math.inf
+        for i in range(len(p) - 1):
+            if self._cum[i + 1] < self._progress - 1e-9:
+                continue
+            L = self._seg_len[i]
+            if L < 1e-12:
+                continue
+            t = float(np.clip(np.dot(xy - p[i], p[i + 1] - p[i]) / (L * L), 0.0, 1.0))
+            s = self._cum[i] + t * L
+            if s < self._progress:
+                s = self._progress
+                t = (s - self._cum[i]) / L
+            d = float(np.hypot(*(p[i] + t * (p[i + 1] - p[i]) - xy)))
+            if d < best_d - 1e-9:
+                best_d, best_s = d, s
+            if d > best_d + 2.0:  # far past the nearest stretch: stop looking
+                break
+        return best_s
+
+    def point_at(self, s: float) -> np.ndarray:
+        s = float(np.clip(s, 0.0, self._cum[-1]))
+        i = int(np.searchsorted(self._cum, s, side="right") - 1)
+        i = min(max(i, 0), len(self.path) - 2)
+        L = self._seg_len[i]
+        t = 0.0 if L < 1e-12 else (s - self._cum[i]) / L
+        return self.path[i] + t * (self.path[i + 1] - self.path[i])
+
+    def remaining_m(self) -> float:
+        return float(self._cum[-1] - self._progress)
+
+    def done(self, pose: Pose2D) -> bool:
+        goal = self.path[-1]
+        return math.hypot(pose.x - goal[0], pose.y - goal[1]) <= self.config.goal_tolerance_m
+
+    def command(self, pose: Pose2D) -> tuple[float, float]:
+        """``(v [m/s], w [rad/s])`` toward the look-ahead point from ``pose``."""
+        c = self.config
+        xy = np.array([pose.x, pose.y])
+        self._progress = self._project(xy)
+        if self.done(pose):
+            self._v = 0.0
+            return 0.0, 0.0
+        lookahead = float(
+            np.clip(c.lookahead_time_s * max(self._v, 0.1), c.lookahead_min_m, c.lookahead_max_m)
+        )
+        target = self.point_at(self._progress + lookahead)
+        dx, dy = target[0] - pose.x, target[1] - pose.y
+        cth, sth = math.cos(pose.theta), math.sin(pose.theta)
+        xl, yl = cth * dx + sth * dy, -sth * dx + cth * dy
+        heading_err = math.atan2(yl, xl)
+        if abs(heading_err) > c.rotate_in_place_rad:
+            self._v = 0.0
+            return 0.0, float(math.copysign(min(c.w_max, 2.0 * abs(heading_err)), heading_err))
+        L2 = max(xl * xl + yl * yl, 1e-9)
+        k = 2.0 * yl / L2
+        v = c.v_max
+        radius = 1.0 / abs(k) if abs(k) > 1e-9 else math.inf
+        if radius < c.curvature_slowdown_radius_m:
+            v *= radius / c.curvature_slowdown_radius_m
+        goal = self.path[-1]
+        to_goal = math.hypot(goal[0] - pose.x, goal[1] - pose.y)
+        if to_goal < c.approach_distance_m:
+            v = min(v, max(c.v_max * to_goal / c.approach_distance_m, c.min_approach_speed))
+        w = k * v
+        if abs(w) > c.w_max:  # keep the arc, slow down
+            v *= c.w_max / abs(w)
+            w = math.copysign(c.w_max, w)
+        self._v = v
+        return float(v), float(w)
