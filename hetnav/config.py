@@ -313,7 +313,7 @@ class FusionConfig:
     camera_bearing_sigma_rad: float = 0.01
     camera_min_sigma_m: float = 0.02  # floor of the camera's range sigma (gridding)
     cluster_jump_m: float = 0.15  # range jump that splits LiDAR clusters
-    cluster_min_points: int = 2
+    cluster_min_points: int = 1  # a thin leg a few metres away is a single beam
     static_tolerance_m: float = 0.10  # scan points this close to the map are the map's
     gate_chi2: float = 9.21  # Mahalanobis gate, 2 dof, 99 %
     process_sigma_m_per_s: float = 0.05  # random-walk noise on a track's position

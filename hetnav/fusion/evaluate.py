@@ -12,7 +12,10 @@ one from the world's geometry:
 * fused: the fused track (its corrected cloud in the ROI and the scan points it claimed).
 
 Each estimate is the nearest beam of a virtual scan of those points
-(:func:`hetnav.fusion.fuser.virtual_scan`). The fused cloud is also compared with the cloud the
+(:func:`hetnav.fusion.fuser.virtual_scan`), and the truth it is compared with is the exact,
+noise-free range of the nearest beam on the obstacle's cross-section (between beams a surface
+is sampled by none, so the exact nearest point can be up to a few centimetres nearer at 6 m;
+``gt_surface_m`` keeps that too). The fused cloud is also compared with the cloud the
 same pipeline builds from ground-truth depth (mean symmetric Chamfer distance).
 
 The headline range figures are over the placements the scan can resolve at all (at least two
@@ -71,18 +74,12 @@ def chamfer_m(a: np.ndarray, b: np.ndarray) -> float:
     return float(0.5 * (da.mean() + db.mean()))
 
 
-def beams_on(cut, origin: np.ndarray, heading: float, lidar, max_range_m: float = 8.0) -> int:
-    """How many LiDAR beams hit the obstacle's cross-section ``cut`` at all (ground truth,
-    marched at 1 cm): below 2 the scan cannot resolve it (a chair's column far away)."""
-    if len(cut) == 0:
-        return 0
+def beam_hits(cut, origin: np.ndarray, heading: float, lidar) -> np.ndarray:
+    """Exact noise-free ranges [m] of the LiDAR's beams on the obstacle's cross-section
+    ``cut`` (``inf`` where a beam misses it): what "the near surface at the scan plane" can
+    mean for a sensor that samples it beam by beam."""
     ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams) + heading
-    t = np.arange(0.0, max_range_m, 0.01)
-    hits = 0
-    for a in ang[np.abs(np.mod(ang - heading + np.pi, 2 * np.pi) - np.pi) < np.pi / 2]:
-        pts = origin + t[:, None] * np.array([math.cos(a), math.sin(a)])
-        hits += bool((cut.signed_distance(pts) < 0).any())
-    return hits
+    return cut.ray_distance(origin, ang)
 
 
 def _near(points: np.ndarray, origin: np.ndarray, heading: float, lidar) -> float:
@@ -242,9 +239,14 @@ def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, f
         )
         pose: Pose2D = env.pose
     origin = np.array([pose.x, pose.y]) + lidar.x_m * np.array([c, s])
-    cut = obstacle_primitives(ob, index).band(lidar.height_m, lidar.height_m)
+    prims = obstacle_primitives(ob, index)
+    cut = prims.band(lidar.height_m, lidar.height_m)
+    body = prims.band(0.0, 10.0)
     in_plane = len(cut) > 0
-    gt_near = float(cut.signed_distance(origin[None])[0]) if in_plane else math.nan
+    hits = beam_hits(cut, origin, pose.theta, lidar) if in_plane else np.full(1, np.inf)
+    # the nearest beam's exact range (between beams the surface is sampled by none)
+    gt_near = float(hits.min()) if np.isfinite(hits).any() else math.nan
+    gt_surface = float(cut.signed_distance(origin[None])[0]) if in_plane else math.nan
     cam = objs[0] if objs else None
     cam_near = (
         _near(cam.cloud[cam.roi], origin, pose.theta, lidar)
@@ -254,13 +256,13 @@ def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, f
     tid = out.associations.get(index)
     track = next((t for t in out.tracks if t.id == tid), None)
     # an obstacle may be several tracks (a table's legs): use every track that lies on it
-    fused_pts = _points_on(out.tracks, cut, in_plane)
+    fused_pts = _points_on(out.tracks, body, in_plane)
     fused_near = _near(fused_pts, origin, pose.theta, lidar)
-    lidar_pts = _points_on(lo.tracks, cut, in_plane)
+    lidar_pts = _points_on(lo.tracks, body, in_plane)
     lidar_near = _near(lidar_pts, origin, pose.theta, lidar)
     lt = lidar_pts is not None and len(lidar_pts) > 0
     gt_cloud = gt_objs[0].cloud if gt_objs else np.zeros((0, 3))
-    n_beams = beams_on(cut, origin, pose.theta, lidar)
+    n_beams = int(np.isfinite(hits).sum())
     return {
         "beams_on": n_beams,
         "resolvable": bool(in_plane and n_beams >= 2),
@@ -270,6 +272,7 @@ def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, f
         "distance_m": pl.distance_m,
         "in_plane": in_plane,
         "gt_near_m": gt_near,
+        "gt_surface_m": gt_surface,
         "camera_err_m": abs(cam_near - gt_near),
         "lidar_err_m": abs(lidar_near - gt_near),
         "fused_err_m": abs(fused_near - gt_near),

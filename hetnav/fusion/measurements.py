@@ -128,7 +128,8 @@ def cluster_scan(
     pts = np.full((n, 2), np.nan)
     pts[beams] = pts_k
     nxt = np.roll(np.arange(n), -1)
-    gap = np.abs(r - r[nxt]) > config.cluster_jump_m + 2.0 * np.abs(scan.angle_increment) * r
+    rr = np.where(np.isfinite(r), r, 0.0)  # unlinked anyway: `valid` excludes them
+    gap = np.abs(rr - rr[nxt]) > config.cluster_jump_m + 2.0 * np.abs(scan.angle_increment) * rr
     link = valid & valid[nxt] & ~gap
     full_circle = abs(abs(scan.angle_increment) * n - 2 * math.pi) < 1e-6
     if not full_circle:

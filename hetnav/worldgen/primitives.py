@@ -79,6 +79,42 @@ class Shapes2D:
         disc_d = np.hypot(dx, dy) - self.hx[None, :]
         return np.where((self.kind == BOX)[None, :], box_d, disc_d)
 
+    def ray_distance(self, origin: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """Exact distance [m] along rays from ``origin (2,)`` at ``angles (B,)`` [rad] to the
+        first shape they enter (``inf`` for a miss; 0 for an origin inside a shape)."""
+        o = np.asarray(origin, dtype=np.float64)
+        a = np.asarray(angles, dtype=np.float64).reshape(-1)
+        out = np.full(a.size, np.inf)
+        if len(self) == 0 or a.size == 0:
+            return out
+        dx, dy = np.cos(a)[:, None], np.sin(a)[:, None]
+        px, py = o[0] - self.cx[None, :], o[1] - self.cy[None, :]
+        # discs: |p + t d|^2 = r^2
+        b = px * dx + py * dy
+        cc = px * px + py * py - self.hx[None, :] ** 2
+        disc = b * b - cc
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        t_disc = np.where(cc <= 0, 0.0, -b - sq)
+        t_disc = np.where((disc >= 0) & (t_disc >= 0), t_disc, np.inf)
+        # boxes: slabs in the box frame
+        c, s = np.cos(self.yaw)[None, :], np.sin(self.yaw)[None, :]
+        lx, ly = c * px + s * py, -s * px + c * py
+        ux, uy = c * dx + s * dy, -s * dx + c * dy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1x, t2x = (-self.hx - lx) / ux, (self.hx - lx) / ux
+            t1y, t2y = (-self.hy - ly) / uy, (self.hy - ly) / uy
+        inside_x = np.abs(lx) <= self.hx
+        inside_y = np.abs(ly) <= self.hy
+        tminx = np.where(ux == 0, np.where(inside_x, -np.inf, np.inf), np.minimum(t1x, t2x))
+        tmaxx = np.where(ux == 0, np.where(inside_x, np.inf, -np.inf), np.maximum(t1x, t2x))
+        tminy = np.where(uy == 0, np.where(inside_y, -np.inf, np.inf), np.minimum(t1y, t2y))
+        tmaxy = np.where(uy == 0, np.where(inside_y, np.inf, -np.inf), np.maximum(t1y, t2y))
+        tin = np.maximum(tminx, tminy)
+        tout = np.minimum(tmaxx, tmaxy)
+        t_box = np.where((tin <= tout) & (tout >= 0), np.maximum(tin, 0.0), np.inf)
+        t = np.where((self.kind == BOX)[None, :], t_box, t_disc)
+        return t.min(axis=1)
+
     def overlaps(self, other: Shapes2D, k: int, tol: float = 0.0) -> np.ndarray:
         """``(S,) bool``: which of these shapes overlap shape ``k`` of ``other`` by more than
         ``tol`` [m] (exact: separating axes for box pairs, distances for discs)."""

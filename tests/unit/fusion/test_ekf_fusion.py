@@ -123,3 +123,22 @@ def test_obstacles_off_the_scan_plane_are_camera_only_with_the_camera_sigma(z_ba
     assert np.allclose(ta.xy, tb.xy) and np.allclose(ta.cov, tb.cov)
     assert ta.cov[0, 0] == pytest.approx(sigma_c**2, rel=0.01)
     assert np.array_equal(ta.cloud, obj.cloud)  # no LiDAR, no correction
+
+
+def test_scan_clusters_split_on_jumps_and_ignore_no_returns():
+    from hetnav.fusion.measurements import cluster_scan
+
+    lidar = LidarConfig(sigma_m=0.0)
+    r = np.full(lidar.beams, np.inf)
+    r[178:183] = 2.0  # a 5-beam object straight ahead
+    r[190] = 3.0  # a single-beam leg
+    r[200:203] = [4.0, 4.02, 5.5]  # a jump inside a run: two clusters
+    scan = LaserScan(
+        r, lidar.angle_min, lidar.angle_increment, lidar.range_min_m, lidar.range_max_m
+    )
+    cl = cluster_scan(scan, Pose2D(0, 0, 0), lidar.T_base_lidar, FusionConfig())
+    sizes = sorted(len(c.points) for c in cl)
+    assert sizes == [1, 1, 2, 5]
+    five = next(c for c in cl if len(c.points) == 5)
+    assert five.z[0] == pytest.approx(2.0, abs=1e-3) and abs(five.z[1]) < 1e-9
+    assert five.near_range_m == pytest.approx(2.0)

@@ -73,3 +73,28 @@ def test_sphere_band_cross_section():
     band = prims.band(0.0, 0.6)
     assert len(band) < len(prims)
     assert len(prims.band(1.66, 1.7)) == 1  # only the head reaches that high
+
+
+@given(
+    st.floats(-2, 2),
+    st.floats(-2, 2),
+    st.floats(-3.2, 3.2),
+    st.floats(0.05, 1.0),
+    st.floats(0.05, 1.0),
+    st.sampled_from([BOX, CYLINDER]),
+    st.floats(-3.2, 3.2),
+)
+def test_ray_distance_lands_on_the_surface(cx, cy, yaw, hx, hy, kind, ang):
+    s = _one(kind, cx, cy, yaw, hx, hy)
+    o = np.array([4.0, -3.0])
+    t = s.ray_distance(o, np.array([ang]))[0]
+    d = np.array([math.cos(ang), math.sin(ang)])
+    if np.isfinite(t):
+        hit = o + t * d
+        assert abs(s.signed_distance(hit[None])[0]) < 1e-6
+        # nothing of the shape before the hit along the ray
+        before = o + np.linspace(0, t, 50)[:-1, None] * d
+        assert (s.signed_distance(before) > -1e-9).all()
+    else:
+        along = o + np.linspace(0, 20, 4000)[:, None] * d
+        assert (s.signed_distance(along) > -1e-3).all()
