@@ -44,14 +44,14 @@ def _group(sub, name: str, help_: str, modules: dict[str, str], default_out: str
             help=f"folder for the table (default {default_out})",
         )
         mod.add_arguments(bp)
-        bp.set_defaults(func=_runner(mod))
+        bp.set_defaults(func=_runner(mod, name))
 
 
-def _runner(mod):
+def _runner(mod, command: str):
     def run(args: argparse.Namespace) -> int:
         preflight(Path(args.out), *([Path(args.json)] if args.json else []))
         result = mod.run(args)
-        emit(result, json_path=args.json, out_dir=Path(args.out))
+        emit(result, json_path=args.json, out_dir=Path(args.out), command=command)
         return 0
 
     return run

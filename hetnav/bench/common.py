@@ -82,7 +82,13 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-def emit(result: BenchResult, *, json_path: str | None, out_dir: Path | None = None) -> Path:
+def emit(
+    result: BenchResult,
+    *,
+    json_path: str | None,
+    out_dir: Path | None = None,
+    command: str = "bench",
+) -> Path:
     """Print the table and write ``<out_dir>/<name>.md`` (and ``json_path``). Both files are
     written atomically; an unwritable path fails before anything is lost."""
     out = out_dir if out_dir is not None else DEFAULT_OUT
@@ -94,7 +100,7 @@ def emit(result: BenchResult, *, json_path: str | None, out_dir: Path | None = N
     stamp = time.strftime("%Y-%m-%d %H:%M:%S")
     info = machine_info()
     text = (
-        f"# hetnav bench {result.name}\n\n{stamp}, Python {info['python']}, "
+        f"# hetnav {command} {result.name}\n\n{stamp}, Python {info['python']}, "
         f"{info['machine']}, {info['cpus']} CPUs\n\n{result.table()}"
     )
     if result.notes:
