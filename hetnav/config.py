@@ -231,3 +231,29 @@ def load_toml(path: str | Path, cls: type = SimConfig) -> Any:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
     return from_mapping(cls, data, str(p))
+
+
+@dataclass(frozen=True)
+class InverseSensorModelConfig:
+    """Log-odds inverse sensor model of the ray-casting grid update.
+
+    Cells a beam passes through get ``l_free``, its end cell ``l_occ``; every value is
+    clamped to ``[l_min, l_max]``. A beam with no return (``inf`` or at ``range_max``) clears
+    free space up to ``no_return_clear_m`` and marks nothing occupied; a return beyond
+    ``max_range_m`` is cut there and marks nothing either.
+    """
+
+    l_free: float = -0.4  # log-odds added to a traversed cell (p = 0.40)
+    l_occ: float = 0.85  # log-odds added to an end cell (p = 0.70)
+    l_min: float = -2.0  # clamp (p = 0.12)
+    l_max: float = 3.5  # clamp (p = 0.97)
+    no_return_clear_m: float = 5.0  # [m] free space cleared along a beam with no return
+    max_range_m: float = 30.0  # [m] returns farther than this are cut and mark nothing
+
+    def __post_init__(self) -> None:
+        if not self.l_free < 0 < self.l_occ:
+            raise ValueError(f"l_free/l_occ: need l_free < 0 < l_occ, got {self.l_free}, {self.l_occ}")
+        if not self.l_min < 0 < self.l_max:
+            raise ValueError(f"l_min/l_max: need l_min < 0 < l_max, got {self.l_min}, {self.l_max}")
+        _nonneg("no_return_clear_m", self.no_return_clear_m)
+        _positive("max_range_m", self.max_range_m)

@@ -210,16 +210,13 @@ def read_map(yaml_path: str | Path) -> tuple[OccupancyGrid, MapMeta]:
 
     Trinary: occupied cells get ``+LOG_ODDS_KNOWN``, free ``-LOG_ODDS_KNOWN``, unknown 0.
     Scale: cells between the thresholds get the log-odds of their scaled probability.
-    The image must lie in the YAML's folder (or below it).
+    A relative ``image`` is taken relative to the YAML's folder (as map_server does).
     """
     path = Path(yaml_path)
     meta = _read_meta(path)
     if abs(meta.origin[2]) > 1e-9:
         raise _fail(path, f"a rotated origin (yaw {meta.origin[2]:g}) is not supported")
-    base = path.resolve().parent
-    img_path = (base / meta.image).resolve()
-    if base not in img_path.parents:
-        raise _fail(path, f"'image' {meta.image!r} points outside the map's folder")
+    img_path = path.parent / meta.image
     img = _read_image(img_path)
     v = img.astype(np.float64)
     p = v / 255.0 if meta.negate else (255.0 - v) / 255.0
@@ -237,6 +234,24 @@ def read_map(yaml_path: str | Path) -> tuple[OccupancyGrid, MapMeta]:
     return grid, meta
 
 
+def _unknown_value(occupied_thresh: float, free_thresh: float) -> int:
+    """map_saver's 205 for unknown, or, where the thresholds would read 205 back as free or
+    occupied, the pixel value nearest the middle of the unknown band."""
+
+    def p(v: int) -> float:
+        return (255.0 - v) / 255.0
+
+    if free_thresh <= p(205) <= occupied_thresh:
+        return 205
+    mid = int(round(255.0 * (1.0 - 0.5 * (occupied_thresh + free_thresh))))
+    if not free_thresh <= p(mid) <= occupied_thresh:
+        raise ValueError(
+            f"no 8-bit value reads back as unknown between free_thresh {free_thresh} "
+            f"and occupied_thresh {occupied_thresh}"
+        )
+    return mid
+
+
 def write_map(
     grid: OccupancyGrid,
     yaml_path: str | Path,
@@ -245,22 +260,34 @@ def write_map(
     occupied_thresh: float = 0.65,
     free_thresh: float = 0.196,
 ) -> Path:
-    """Write ``grid`` as ``<stem>.pgm`` + YAML (map_saver's values: 0 occupied, 254 free,
-    205 unknown in trinary mode). Returns the YAML path. Both files are written atomically."""
+    """Write ``grid`` as ``<stem>.pgm`` + YAML; returns the YAML path. Both files are written
+    atomically.
+
+    Trinary mode uses map_saver's values: 0 occupied, 254 free, 205 unknown (or the value
+    nearest the middle of the unknown band where thresholds would read 205 as known). Scale
+    mode writes each cell's probability so that :func:`read_map` (and map_server) read the
+    same probability back, to 8-bit precision; unknown cells (log-odds 0) come back as 0.
+    """
     if mode not in ("trinary", "scale"):
         raise ValueError(f"mode must be trinary or scale, got {mode!r}")
+    if not 0.0 < free_thresh < occupied_thresh < 1.0:
+        raise ValueError(
+            f"need 0 < free_thresh < occupied_thresh < 1, got {free_thresh} and {occupied_thresh}"
+        )
     path = Path(yaml_path)
     path.parent.mkdir(parents=True, exist_ok=True)
     pgm = path.with_suffix(".pgm")
     if mode == "trinary":
         t = grid.trinary(occupied_thresh, free_thresh)
-        img = np.full(t.shape, 205, dtype=np.uint8)
+        img = np.full(t.shape, _unknown_value(occupied_thresh, free_thresh), dtype=np.uint8)
         img[t == 1] = 0
-        img[t == 0] = 254
+        img[t == 0] = 254 if 1.0 / 255.0 < free_thresh else 255
     else:
-        prob = grid.probabilities().astype(np.float64)
-        prob[grid.log_odds == 0] = 0.5 * (occupied_thresh + free_thresh)
-        img = np.clip(np.round(255.0 * (1.0 - prob)), 0, 255).astype(np.uint8)
+        # the inverse of the reader: a cell of probability q is written at
+        # p = free + q (occupied - free), which map_server's scale mode reads back as q
+        q = grid.probabilities().astype(np.float64)
+        p = free_thresh + q * (occupied_thresh - free_thresh)
+        img = np.clip(np.round(255.0 * (1.0 - p)), 0, 255).astype(np.uint8)
     write_pgm(pgm, np.flipud(img))
     text = (
         f"image: {pgm.name}\n"
