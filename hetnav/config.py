@@ -22,10 +22,12 @@ from hetnav.types import CameraIntrinsics
 
 __all__ = [
     "CameraConfig",
+    "InverseSensorModelConfig",
     "LidarConfig",
     "OdometryNoiseConfig",
     "RobotConfig",
     "SimConfig",
+    "SlamConfig",
     "from_mapping",
     "load_toml",
 ]
@@ -252,8 +254,109 @@ class InverseSensorModelConfig:
 
     def __post_init__(self) -> None:
         if not self.l_free < 0 < self.l_occ:
-            raise ValueError(f"l_free/l_occ: need l_free < 0 < l_occ, got {self.l_free}, {self.l_occ}")
+            raise ValueError(
+                f"l_free/l_occ: need l_free < 0 < l_occ, got {self.l_free}, {self.l_occ}"
+            )
         if not self.l_min < 0 < self.l_max:
             raise ValueError(f"l_min/l_max: need l_min < 0 < l_max, got {self.l_min}, {self.l_max}")
         _nonneg("no_return_clear_m", self.no_return_clear_m)
         _positive("max_range_m", self.max_range_m)
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """The GMapping-like Rao-Blackwellized particle filter (``hetnav.mapping.slam``).
+
+    Names follow GMapping's parameters where there is one (in brackets). The scan matcher
+    (``hetnav.mapping.scanmatch``) runs, per particle: a coarse hill climb with a wide window,
+    Gauss-Newton point-to-line refinement with that window and then with the fine one, and
+    optionally GMapping's fine hill climb (``iterations > 0``).
+    """
+
+    particles: int = 30  # [particles]
+    resolution_m: float = 0.05  # [delta] map cell size
+    linear_update_m: float = 0.5  # [linearUpdate] travel that triggers a filter update
+    angular_update_rad: float = 0.25  # [angularUpdate] turn that triggers a filter update
+    # odometry motion model, standard deviations per unit of motion since the last scan
+    noise_xy_per_m: float = 0.1  # [srr] translation noise from translation [m/m]
+    noise_xy_per_rad: float = 0.2  # [srt] translation noise from rotation [m/rad]
+    noise_th_per_m: float = 0.1  # [str] rotation noise from translation [rad/m]
+    noise_th_per_rad: float = 0.2  # [stt] rotation noise from rotation [rad/rad]
+    max_range_m: float = 15.0  # [maxUrange] returns beyond are cut: free space, no hit
+    # scan matcher: fine window and kernels
+    kernel_cells: int = 1  # [kernelSize] fine window half width around a beam end
+    sigma_m: float = 0.1  # [sigma] match score kernel
+    lsigma_m: float = 0.075  # [lsigma] scan likelihood kernel
+    null_loglik: float = -0.5  # log-likelihood of a beam that matches nothing
+    fullness: float = 0.1  # a cell is occupied for matching when hits / visits exceeds this
+    # coarse hill climb (captures odometry errors beyond the fine window)
+    coarse_kernel_cells: int = 3  # coarse window half width (-1: no coarse pass)
+    coarse_sigma_m: float = 0.15
+    coarse_lstep_m: float = 0.1
+    coarse_astep_rad: float = 0.1
+    coarse_iterations: int = 2  # step halvings of the coarse climb
+    coarse_beam_step: int = 2  # the coarse passes use every coarse_beam_step-th beam
+    # Gauss-Newton point-to-line refinement
+    gn_coarse_iterations: int = 3  # with the coarse window (needs coarse_kernel_cells >= 0)
+    gn_iterations: int = 6  # with the fine window
+    huber_m: float = 0.05  # Huber threshold of the residuals
+    gn_damping: float = 0.1  # Levenberg damping (share of the diagonal)
+    # GMapping's fine hill climb
+    lstep_m: float = 0.05  # [lstep] first translation step
+    astep_rad: float = 0.05  # [astep] first rotation step
+    iterations: int = 0  # [iterations] step halvings (0: no fine climb)
+    beam_step: int = 1  # [lskip + 1] use every beam_step-th beam for the fine passes
+    min_matched: float = 0.2  # keep the odometry pose when fewer beams than this share match
+    max_evals: int = 400  # cap on score evaluations per particle and climb
+    # importance weights and resampling
+    likelihood_gain: float = 0.1  # weights ~ exp(gain * scan log-likelihood)
+    resample_threshold: float = 0.5  # [resampleThreshold] resample when N_eff < this * N
+    tile_cells: int = 32  # cells per side of the copy-on-write map tiles (a power of two)
+    parallel: bool = False  # match particles on numba's thread pool
+
+    def __post_init__(self) -> None:
+        if self.particles < 1:
+            raise ValueError(f"particles: must be >= 1, got {self.particles}")
+        for f in (
+            "resolution_m",
+            "max_range_m",
+            "sigma_m",
+            "lsigma_m",
+            "coarse_sigma_m",
+            "coarse_lstep_m",
+            "coarse_astep_rad",
+            "huber_m",
+            "lstep_m",
+            "astep_rad",
+        ):
+            _positive(f, getattr(self, f))
+        for f in (
+            "linear_update_m",
+            "angular_update_rad",
+            "noise_xy_per_m",
+            "noise_xy_per_rad",
+            "noise_th_per_m",
+            "noise_th_per_rad",
+            "fullness",
+            "min_matched",
+            "likelihood_gain",
+            "gn_damping",
+        ):
+            _nonneg(f, getattr(self, f))
+        if self.kernel_cells < 0:
+            raise ValueError(f"kernel_cells: must be >= 0, got {self.kernel_cells}")
+        if self.coarse_kernel_cells < -1:
+            raise ValueError(f"coarse_kernel_cells: must be >= -1, got {self.coarse_kernel_cells}")
+        if self.null_loglik > 0:
+            raise ValueError(f"null_loglik: must be <= 0, got {self.null_loglik}")
+        if self.beam_step < 1 or self.coarse_beam_step < 1 or self.max_evals < 1:
+            raise ValueError("beam_step, coarse_beam_step and max_evals must be >= 1")
+        for f in ("iterations", "coarse_iterations", "gn_iterations", "gn_coarse_iterations"):
+            if getattr(self, f) < 0:
+                raise ValueError(f"{f}: must be >= 0, got {getattr(self, f)}")
+        if not 0 <= self.resample_threshold <= 1:
+            raise ValueError(
+                f"resample_threshold: must be in [0, 1], got {self.resample_threshold}"
+            )
+        if self.tile_cells < 4 or self.tile_cells & (self.tile_cells - 1):
+            raise ValueError(f"tile_cells: must be a power of two >= 4, got {self.tile_cells}")

@@ -12,6 +12,7 @@ __all__ = [
     "GoalOccupied",
     "HetnavError",
     "LocalizationLost",
+    "LogFormatError",
     "MapFormatError",
     "ModelError",
     "NoPathFound",
@@ -55,6 +56,11 @@ class ConfigError(HetnavError):
 
 class MapFormatError(HetnavError):
     """A map file (map_server YAML/PGM) is malformed."""
+
+
+class LogFormatError(HetnavError):
+    """A sensor log (CARMEN, JSON scan set, relations, trajectory) is malformed; the message
+    names the file and the line or key."""
 
 
 class ModelError(HetnavError):

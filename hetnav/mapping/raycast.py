@@ -1,9 +1,9 @@
 """Ray casting on occupancy grids: exact Bresenham traversal and the log-odds scan update.
 
-A beam runs from the sensor's cell to its end cell along the integer Bresenham line
-(Bresenham 1965, all octants, the error-term form). :func:`bresenham` returns that line;
-:func:`integrate_scan` walks the same line in a numba kernel, so the cells it touches are the
-Bresenham cells exactly, never an approximation of them.
+A beam runs from the sensor's cell to its end cell along the integer Bresenham line (Bresenham
+1965: one cell per step of the major axis, ties kept on the start's side). :func:`bresenham`
+returns that line, and :func:`integrate_scan`'s numba kernel walks the cells of the very same
+routine, so the cells it touches are the Bresenham cells exactly, never an approximation.
 
 The inverse sensor model (:class:`~hetnav.config.InverseSensorModelConfig`): cells a beam
 passes through get ``l_free``, its end cell ``l_occ``, and every cell it touches is clamped to
@@ -32,28 +32,33 @@ __all__ = ["beam_endpoints", "bresenham", "integrate_scan"]
 @numba.njit(cache=True, nogil=True)
 def _bresenham_into(x0: int, y0: int, x1: int, y1: int, out: np.ndarray) -> int:
     """Write the Bresenham cells from ``(x0, y0)`` to ``(x1, y1)`` (both included) into
-    ``out (K, 2) int64``; returns how many. ``out`` must hold ``max(|dx|, |dy|) + 1`` rows."""
+    ``out (K, 2) int64``; returns ``K = max(|dx|, |dy|) + 1``.
+
+    Classic form: one cell per step along the major axis; the minor axis advances when the
+    decision variable ``D = 2 d_minor - d_major`` (updated incrementally) is positive, so an
+    exact tie stays on the row nearer the start. The line is symmetric under reflection.
+    """
     dx = abs(x1 - x0)
-    dy = -abs(y1 - y0)
-    sx = 1 if x0 < x1 else -1
-    sy = 1 if y0 < y1 else -1
-    err = dx + dy
-    n = 0
-    x, y = x0, y0
-    while True:
-        out[n, 0] = x
-        out[n, 1] = y
-        n += 1
-        if x == x1 and y == y1:
-            break
-        e2 = 2 * err
-        if e2 >= dy:
-            err += dy
-            x += sx
-        if e2 <= dx:
-            err += dx
-            y += sy
-    return n
+    dy = abs(y1 - y0)
+    sx = 1 if x1 >= x0 else -1
+    sy = 1 if y1 >= y0 else -1
+    steep = dy > dx
+    major = dy if steep else dx
+    minor = dx if steep else dy
+    d = 2 * minor - major
+    a = 0  # offset along the minor axis
+    for i in range(major + 1):
+        if steep:
+            out[i, 0] = x0 + a * sx
+            out[i, 1] = y0 + i * sy
+        else:
+            out[i, 0] = x0 + i * sx
+            out[i, 1] = y0 + a * sy
+        if d > 0:
+            a += 1
+            d -= 2 * major
+        d += 2 * minor
+    return major + 1
 
 
 def bresenham(start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -91,32 +96,20 @@ def _integrate_kernel(
     lo_ = np.float32(l_occ)
     mn = np.float32(l_min)
     mx = np.float32(l_max)
+    longest = 0
     for b in range(ends.shape[0]):
-        x1 = ends[b, 0]
-        y1 = ends[b, 1]
-        dx = abs(x1 - sx)
-        dy = -abs(y1 - sy)
-        stx = 1 if sx < x1 else -1
-        sty = 1 if sy < y1 else -1
-        err = dx + dy
-        x, y = sx, sy
-        last = hit[b]
-        while True:
-            at_end = x == x1 and y == y1
-            if at_end and last:
-                break
+        longest = max(longest, abs(ends[b, 0] - sx), abs(ends[b, 1] - sy))
+    line = np.empty((longest + 1, 2), dtype=np.int64)
+    for b in range(ends.shape[0]):
+        n = _bresenham_into(sx, sy, ends[b, 0], ends[b, 1], line)
+        if hit[b]:
+            n -= 1  # the end cell gets its hit below
+        for k in range(n):
+            x = line[k, 0]
+            y = line[k, 1]
             if 0 <= x < w and 0 <= y < h:
                 v = log_odds[y, x] + lf
                 log_odds[y, x] = mn if v < mn else (mx if v > mx else v)
-            if at_end:
-                break
-            e2 = 2 * err
-            if e2 >= dy:
-                err += dy
-                x += stx
-            if e2 <= dx:
-                err += dx
-                y += sty
     for b in range(ends.shape[0]):
         if hit[b]:
             x = ends[b, 0]

@@ -43,11 +43,15 @@ def test_row_zero_of_the_image_is_the_top_of_the_map(tmp_path: Path) -> None:
 
 @settings(max_examples=25, deadline=None)
 @given(
-    t=hnp.arrays(np.int8, st.tuples(st.integers(1, 12), st.integers(1, 12)), elements=st.integers(-1, 1)),
+    t=hnp.arrays(
+        np.int8, st.tuples(st.integers(1, 12), st.integers(1, 12)), elements=st.integers(-1, 1)
+    ),
     occ=st.floats(0.55, 0.95),
     free=st.floats(0.05, 0.45),
 )
-def test_round_trip_any_thresholds(tmp_path_factory, t: np.ndarray, occ: float, free: float) -> None:
+def test_round_trip_any_thresholds(
+    tmp_path_factory, t: np.ndarray, occ: float, free: float
+) -> None:
     d = tmp_path_factory.mktemp("rt")
     g = _grid(t)
     write_map(g, d / "m.yaml", occupied_thresh=occ, free_thresh=free)
@@ -115,7 +119,10 @@ def _yaml(tmp_path: Path, body: str) -> Path:
     return p
 
 
-GOOD = "image: ok.pgm\nresolution: 0.05\norigin: [0, 0, 0]\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+GOOD = (
+    "image: ok.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n"
+    "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+)
 
 
 @pytest.mark.parametrize(
@@ -134,7 +141,9 @@ GOOD = "image: ok.pgm\nresolution: 0.05\norigin: [0, 0, 0]\noccupied_thresh: 0.6
         (GOOD.replace("[0, 0, 0]", "[0, 0, 0.5]"), "rotated origin"),
     ],
 )
-def test_malformed_yaml_gives_one_line_naming_the_file(tmp_path: Path, body: str, words: str) -> None:
+def test_malformed_yaml_gives_one_line_naming_the_file(
+    tmp_path: Path, body: str, words: str
+) -> None:
     p = _yaml(tmp_path, body)
     with pytest.raises(MapFormatError) as exc:
         read_map(p)
@@ -155,7 +164,9 @@ def test_malformed_yaml_gives_one_line_naming_the_file(tmp_path: Path, body: str
         (b"P2\n2 1\n10\n1 11\n", "exceeds maxval"),
     ],
 )
-def test_malformed_pgm_gives_one_line_naming_the_file(tmp_path: Path, data: bytes, words: str) -> None:
+def test_malformed_pgm_gives_one_line_naming_the_file(
+    tmp_path: Path, data: bytes, words: str
+) -> None:
     (tmp_path / "ok.pgm").write_bytes(data)
     p = tmp_path / "m.yaml"
     p.write_text(GOOD)
