@@ -115,6 +115,7 @@ class RbpfSlam:
         self.scans: list[LaserScan] = []
         self.updated: list[bool] = []
         self.stamps: list[float] = []
+        self.odometry: list[np.ndarray] = []
         self.neff: list[float] = []
         self.resamples = 0
         self.peak_map_bytes = 0
@@ -238,6 +239,7 @@ class RbpfSlam:
         c = self.config
         n = c.particles
         self.stamps.append(float(scan.stamp))
+        self.odometry.append(odom)
         if self._last_odom is None:
             start = self.initial_pose.as_array() if self.initial_pose is not None else odom
             self.poses[:] = start
@@ -319,8 +321,14 @@ class RbpfSlam:
         """The particle with the largest weight (the first of equals)."""
         return int(np.argmax(self.logw))
 
-    def trajectory(self, particle: int | None = None) -> np.ndarray:
-        """``(N, 3)`` poses of ``particle`` (default the best) at every scan so far."""
+    def trajectory(self, particle: int | None = None, *, interpolate: bool = True) -> np.ndarray:
+        """``(N, 3)`` poses of ``particle`` (default the best) at every scan so far.
+
+        At updates these are the filter's poses. Between updates a particle only carries
+        odometry with sampled noise; with ``interpolate`` the pose there is the raw odometry
+        corrected by the map <- odometry offset interpolated (linearly in scan index) between
+        the updates before and after it (after the last update: that update's offset).
+        """
         p = self.best if particle is None else int(particle)
         n = self.config.particles
         out = np.empty((self._n_nodes, 3))
@@ -330,6 +338,16 @@ class RbpfSlam:
             assert level == k
             out[k] = self._node_pose[k][q]
             node = int(self._node_parent[k][q])
+        if not interpolate:
+            return out
+        upd = np.flatnonzero(self.updated)
+        odom = np.asarray(self.odometry)
+        corr = se2_compose(out[upd], se2_inverse(odom[upd]))  # (U, 3) map <- odom offsets
+        corr[:, 2] = np.unwrap(corr[:, 2])
+        idx = np.arange(self._n_nodes)
+        c = np.stack([np.interp(idx, upd, corr[:, j]) for j in range(3)], axis=-1)
+        between = ~np.asarray(self.updated)
+        out[between] = se2_compose(c[between], odom[between])
         return out
 
     def build_map(
