@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "hetnav.worldgen.cli",
     "hetnav.bench.cli",
     "hetnav.planning.cli",
+    "hetnav.mapping.cli",
 )
 
 EXIT_USAGE = 2

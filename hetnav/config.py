@@ -283,9 +283,12 @@ class InverseSensorModelConfig:
     """Log-odds inverse sensor model of the ray-casting grid update.
 
     Cells a beam passes through get ``l_free``, its end cell ``l_occ``; every value is
-    clamped to ``[l_min, l_max]``. A beam with no return (``inf`` or at ``range_max``) clears
-    free space up to ``no_return_clear_m`` and marks nothing occupied; a return beyond
-    ``max_range_m`` is cut there and marks nothing either.
+    clamped to ``[l_min, l_max]``. The end cell is the one at ``range + hit_depth_m`` along
+    the beam: a return lies on an obstacle's surface, and a small depth puts its mark inside
+    the obstacle rather than in the free cell before it when the surface runs along a cell
+    edge (the obstacle thickness of Thrun et al.'s inverse range sensor model). A beam with
+    no return (``inf`` or at ``range_max``) clears free space up to ``no_return_clear_m`` and
+    marks nothing occupied; a return beyond ``max_range_m`` is cut there and marks nothing.
     """
 
     l_free: float = -0.4  # log-odds added to a traversed cell (p = 0.40)
@@ -294,6 +297,7 @@ class InverseSensorModelConfig:
     l_max: float = 3.5  # clamp (p = 0.97)
     no_return_clear_m: float = 5.0  # [m] free space cleared along a beam with no return
     max_range_m: float = 30.0  # [m] returns farther than this are cut and mark nothing
+    hit_depth_m: float = 0.0  # [m] a return marks the cell this far beyond the measured range
 
     def __post_init__(self) -> None:
         if not self.l_free < 0 < self.l_occ:
@@ -304,6 +308,7 @@ class InverseSensorModelConfig:
             raise ValueError(f"l_min/l_max: need l_min < 0 < l_max, got {self.l_min}, {self.l_max}")
         _nonneg("no_return_clear_m", self.no_return_clear_m)
         _positive("max_range_m", self.max_range_m)
+        _nonneg("hit_depth_m", self.hit_depth_m)
 
 
 @dataclass(frozen=True)
@@ -338,7 +343,7 @@ class SlamConfig:
     coarse_lstep_m: float = 0.1
     coarse_astep_rad: float = 0.1
     coarse_iterations: int = 2  # step halvings of the coarse climb
-    coarse_beam_step: int = 2  # the coarse passes use every coarse_beam_step-th beam
+    coarse_beam_step: int = 4  # the coarse passes use every coarse_beam_step-th fine beam
     # Gauss-Newton point-to-line refinement
     gn_coarse_iterations: int = 3  # with the coarse window (needs coarse_kernel_cells >= 0)
     gn_iterations: int = 6  # with the fine window
@@ -354,7 +359,8 @@ class SlamConfig:
     # importance weights and resampling
     likelihood_gain: float = 0.1  # weights ~ exp(gain * scan log-likelihood)
     resample_threshold: float = 0.5  # [resampleThreshold] resample when N_eff < this * N
-    tile_cells: int = 32  # cells per side of the copy-on-write map tiles (a power of two)
+    tile_cells: int = 64  # cells per side of the copy-on-write map tiles (a power of two)
+    hit_depth_m: float = 0.025  # output map: a return marks the cell this far behind it
     parallel: bool = False  # match particles on numba's thread pool
 
     def __post_init__(self) -> None:
@@ -384,6 +390,7 @@ class SlamConfig:
             "min_matched",
             "likelihood_gain",
             "gn_damping",
+            "hit_depth_m",
         ):
             _nonneg(f, getattr(self, f))
         if self.kernel_cells < 0:

@@ -147,7 +147,9 @@ def beam_endpoints(
         ret = np.isfinite(r) & (r >= scan.range_min) & ~no_return
     far = ret & (r > model.max_range_m)
     hit = ret & ~far
-    length = np.where(hit, r, np.where(far, model.max_range_m, model.no_return_clear_m))
+    length = np.where(
+        hit, r + model.hit_depth_m, np.where(far, model.max_range_m, model.no_return_clear_m)
+    )
     use = hit | far | (no_return & (model.no_return_clear_m > 0))
     a = scan.angles[use] + p[2]
     ln = length[use]

@@ -451,19 +451,17 @@ def _match_one(
             table, pool, p, pose, rc, ca, sa, nx, ny, beams, fk, int(params[P_GN_ITERS]),
             fullness, params[P_HUBER], params[P_DAMPING],
         )  # fmt: skip
-    sc = start_score
     if params[P_ITERS] > 0:
-        sc, e = _climb(
+        _, e = _climb(
             table, pool, p, pose, rc, ca, sa, beams, fk, sigma2, params[P_LSTEP],
             params[P_ASTEP], int(params[P_ITERS]), fullness, max_evals,
         )  # fmt: skip
         evals += e
-    else:
-        sc, _, _ = _score(
-            table, pool, p, pose[0], pose[1], pose[2], rc, ca, sa, beams, fk, sigma2, 1.0,
-            0.0, fullness,
-        )  # fmt: skip
-        evals += 1
+    sc, _, _ = _score(
+        table, pool, p, pose[0], pose[1], pose[2], rc, ca, sa, beams, fk, sigma2, 1.0, 0.0,
+        fullness,
+    )  # fmt: skip
+    evals += 1
     if sc < start_score:
         pose[:] = poses[p]
         sc = start_score

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -198,6 +198,7 @@ class RbpfSlam:
         self.register_s += time.perf_counter() - t0
 
     def _match_params(self) -> np.ndarray:
+        """The matcher's parameter array (see :mod:`hetnav.mapping.scanmatch`)."""
         c = self.config
         res = c.resolution_m
         p = np.zeros(sm.N_PARAMS)
@@ -357,16 +358,19 @@ class RbpfSlam:
         *,
         margin_m: float = 1.0,
     ) -> OccupancyGrid:
-        """The log-odds map of the updated scans at ``poses`` (default: best trajectory)."""
+        """The log-odds map of the updated scans at ``poses`` (default: best trajectory),
+        ray cast with ``model`` (default: :class:`InverseSensorModelConfig` with the SLAM
+        config's ``hit_depth_m``); ranges are cut at the SLAM's ``max_range_m``."""
         traj = self.trajectory() if poses is None else np.asarray(poses, dtype=np.float64)
-        m = model if model is not None else InverseSensorModelConfig()
-        m = InverseSensorModelConfig(
-            m.l_free,
-            m.l_occ,
-            m.l_min,
-            m.l_max,
-            min(m.no_return_clear_m, self.config.max_range_m),
-            min(m.max_range_m, self.config.max_range_m),
+        m = (
+            model
+            if model is not None
+            else InverseSensorModelConfig(hit_depth_m=self.config.hit_depth_m)
+        )
+        m = replace(
+            m,
+            no_return_clear_m=min(m.no_return_clear_m, self.config.max_range_m),
+            max_range_m=min(m.max_range_m, self.config.max_range_m),
         )
         upd = np.flatnonzero(self.updated)
         reach = max(m.max_range_m, m.no_return_clear_m)

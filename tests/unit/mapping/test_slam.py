@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from hetnav.config import OdometryNoiseConfig, SlamConfig
 from hetnav.geometry import se2_between
@@ -17,9 +18,8 @@ from hetnav.mapping.synthetic import drive, room_segments, scan_at
 from hetnav.types import OccupancyGrid, Pose2D
 
 #: a 12 m x 10 m room with a 4 m x 4 m block in the middle and two boxes
-SEGS = room_segments(
-    12.0, 10.0, boxes=((4.0, 3.0, 8.0, 7.0), (1.0, 8.0, 1.6, 8.6), (10.2, 1.0, 11.0, 1.5))
-)
+BOXES = ((4.0, 3.0, 8.0, 7.0), (1.0, 8.0, 1.6, 8.6), (10.2, 1.0, 11.0, 1.5))
+SEGS = room_segments(12.0, 10.0, boxes=BOXES)
 
 
 def loop_poses(laps: float = 1.25, step_m: float = 0.1) -> np.ndarray:
@@ -106,15 +106,14 @@ def test_the_map_of_the_loop_matches_the_room(loop_run) -> None:
     g = OccupancyGrid(np.zeros((h, w), dtype=np.float32), res_m, Pose2D(-0.5, -0.5))
     c = g.cell_to_world(np.stack([ix, iy], -1))
     x, y = c[..., 0], c[..., 1]
-    occ = np.zeros((h, w), dtype=bool)
-    for x0, y0, x1, y1 in SEGS:
-        occ |= (
-            (x >= min(x0, x1) - res_m / 2)
-            & (x <= max(x0, x1) + res_m / 2)
-            & (y >= min(y0, y1) - res_m / 2)
-            & (y <= max(y0, y1) + res_m / 2)
-        )
-    truth = OccupancyGrid.from_occupancy(occ, res_m, Pose2D(-0.5, -0.5))
+    # the room's walls and the boxes as solid 10 cm thick bodies: a cell is free when its
+    # centre is in the room and outside every box, occupied when within 10 cm of that
+    free = (x > 0) & (x < 12) & (y > 0) & (y < 10)
+    for x0, y0, x1, y1 in BOXES:
+        free &= ~((x > x0) & (x < x1) & (y > y0) & (y < y1))
+    near = ndimage.distance_transform_edt(~free) * res_m <= 0.1
+    occ = near & ~free
+    truth = OccupancyGrid.from_occupancy(occ, res_m, Pose2D(-0.5, -0.5), known=occ | free)
     agree, n = cell_agreement(res.grid, truth)
     assert n > 20_000 and agree > 0.98
 
