@@ -8,14 +8,20 @@ world's known start pose so that its map frame is the world frame. ATE RMSE is o
 of every scan after rigid alignment (Sturm et al. 2012; without alignment beside it). Cell
 agreement is the share of the cells that the ground-truth grid of the LiDAR's scan plane
 (:func:`~hetnav.worldgen.groundtruth.occupancy_grid`, band ``(0.30, 0.30)`` m) and the SLAM
-map (map_server thresholds) both call known on which they agree. Headline figures: the worst
-world's (largest ATE, smallest agreement).
+map (map_server thresholds) both call known on which they agree, in the world frame (the
+headline figure); beside it, informative only, the agreement of the map rebuilt from the
+trajectory moved by the ATE's rigid alignment (what is left once a constant offset of the
+whole map is taken out) and of the map built from the true trajectory (what the sensor model
+and the ground-truth rasterisation allow). Headline figures: the worst world's (largest ATE,
+smallest agreement).
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+import numpy as np
 
 from hetnav.bench.common import BenchResult, Row
 
@@ -56,8 +62,10 @@ def run(args: argparse.Namespace) -> BenchResult:
     from dataclasses import replace
 
     from hetnav.errors import UsageError
+    from hetnav.geometry import se2_compose
     from hetnav.mapping.explore import SIM_SLAM, explore_and_map, lidar_band
-    from hetnav.mapping.metrics import ate_rmse, cell_agreement
+    from hetnav.mapping.metrics import ate_rmse, cell_agreement, rigid_alignment
+    from hetnav.mapping.slam import map_from_scans
     from hetnav.worldgen.groundtruth import occupancy_grid
     from hetnav.worldgen.spec import WorldSpec
 
@@ -76,6 +84,15 @@ def run(args: argparse.Namespace) -> BenchResult:
         ate = ate_rmse(res.poses, ex.truth)
         ates.append(ate)
         agrees.append(agree)
+        upd = np.flatnonzero(res.updated)
+        scans = [ex.log.scan(i) for i in upd]
+        aligned = se2_compose(rigid_alignment(res.poses, ex.truth), res.poses)
+        agree_aligned, _ = cell_agreement(
+            map_from_scans(scans, aligned[upd], cfg, lidar_pose=ex.lidar_pose), truth
+        )
+        agree_truth, _ = cell_agreement(
+            map_from_scans(scans, ex.truth[upd], cfg, lidar_pose=ex.lidar_pose), truth
+        )
         key = spec.name
         result.rows += [
             Row(f"{key}: ATE RMSE", ate, "m", ATE_TARGET_M, note=f"{len(ex.log)} scans"),
@@ -92,12 +109,16 @@ def run(args: argparse.Namespace) -> BenchResult:
                 "",
                 AGREEMENT_TARGET,
                 lower_is_better=False,
-                note=f"{n_cells} cells known in both",
+                note=f"{n_cells} cells known in both; world frame",
             ),
+            Row(f"{key}:   map of the aligned trajectory", agree_aligned, "", note="info"),
+            Row(f"{key}:   map of the true trajectory", agree_truth, "", note="info"),
             Row(f"{key}: SLAM time", res.seconds, "s", note=f"{cfg.particles} particles"),
         ]
         result.figures[f"{key}_ate_rmse_m"] = ate
         result.figures[f"{key}_cell_agreement"] = agree
+        result.figures[f"{key}_cell_agreement_aligned"] = agree_aligned
+        result.figures[f"{key}_cell_agreement_true_trajectory"] = agree_truth
         if args.png_dir:
             from hetnav.mapping.plot import save_map_png
 

@@ -24,7 +24,13 @@ from hetnav.geometry import se2_between
 from hetnav.mapping.logs import Relation
 from hetnav.types import OccupancyGrid, wrap_angle
 
-__all__ = ["RelationErrors", "ate_rmse", "cell_agreement", "relation_errors"]
+__all__ = [
+    "RelationErrors",
+    "ate_rmse",
+    "cell_agreement",
+    "relation_errors",
+    "rigid_alignment",
+]
 
 #: timestamps of the Intel files carry 6 decimals; two stamps closer than this are one scan
 STAMP_TOL_S = 5e-7
@@ -112,20 +118,35 @@ def relation_errors(
     )
 
 
+def rigid_alignment(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """The SE(2) pose ``T (3,)`` that best maps the positions of ``estimate (N, 2+)`` onto
+    those of ``truth (N, 2+)`` in the least-squares sense (Horn's closed form, no scale):
+    ``se2_compose(T, estimate)`` is the aligned trajectory."""
+    e = np.asarray(estimate, dtype=np.float64)[:, :2]
+    g = np.asarray(truth, dtype=np.float64)[:, :2]
+    if e.shape != g.shape or e.shape[0] == 0:
+        raise ValueError(f"need two equal non-empty trajectories, got {e.shape} and {g.shape}")
+    me, mg = e.mean(axis=0), g.mean(axis=0)
+    h = (e - me).T @ (g - mg)  # (2, 2) cross-covariance
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    rot = vt.T @ np.diag([1.0, d]) @ u.T
+    t = mg - rot @ me
+    return np.array([t[0], t[1], float(np.arctan2(rot[1, 0], rot[0, 0]))])
+
+
 def ate_rmse(estimate: np.ndarray, truth: np.ndarray, *, align: bool = True) -> float:
     """Absolute trajectory error [m] of ``estimate (N, 2+)`` against ``truth (N, 2+)`` (only
-    ``x, y`` are used), after the best rigid alignment when ``align``."""
+    ``x, y`` are used), after the best rigid alignment (:func:`rigid_alignment`) when
+    ``align``."""
     e = np.asarray(estimate, dtype=np.float64)[:, :2]
     g = np.asarray(truth, dtype=np.float64)[:, :2]
     if e.shape != g.shape or e.shape[0] == 0:
         raise ValueError(f"need two equal non-empty trajectories, got {e.shape} and {g.shape}")
     if align:
-        me, mg = e.mean(axis=0), g.mean(axis=0)
-        h = (e - me).T @ (g - mg)  # (2, 2) cross-covariance
-        u, _, vt = np.linalg.svd(h)
-        d = np.sign(np.linalg.det(vt.T @ u.T))
-        rot = vt.T @ np.diag([1.0, d]) @ u.T
-        e = (e - me) @ rot.T + mg
+        t = rigid_alignment(e, g)
+        c, s = np.cos(t[2]), np.sin(t[2])
+        e = e @ np.array([[c, -s], [s, c]]).T + t[:2]
     return float(np.sqrt(np.mean(np.sum((e - g) ** 2, axis=1))))
 
 

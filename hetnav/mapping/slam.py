@@ -38,7 +38,7 @@ from hetnav.mapping.scanmatch import match_particles, scan_normals
 from hetnav.mapping.tilemap import TiledMaps
 from hetnav.types import LaserScan, OccupancyGrid, Pose2D, wrap_angle
 
-__all__ = ["RbpfSlam", "SlamResult", "run_slam", "systematic_resample"]
+__all__ = ["RbpfSlam", "SlamResult", "map_from_scans", "run_slam", "systematic_resample"]
 
 
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -358,39 +358,58 @@ class RbpfSlam:
         *,
         margin_m: float = 1.0,
     ) -> OccupancyGrid:
-        """The log-odds map of the updated scans at ``poses`` (default: best trajectory),
-        ray cast with ``model`` (default: :class:`InverseSensorModelConfig` with the SLAM
-        config's ``hit_depth_m``); ranges are cut at the SLAM's ``max_range_m``."""
+        """The log-odds map of the updated scans at ``poses`` (default: best trajectory);
+        see :func:`map_from_scans`."""
         traj = self.trajectory() if poses is None else np.asarray(poses, dtype=np.float64)
-        m = (
-            model
-            if model is not None
-            else InverseSensorModelConfig(hit_depth_m=self.config.hit_depth_m)
-        )
-        m = replace(
-            m,
-            no_return_clear_m=min(m.no_return_clear_m, self.config.max_range_m),
-            max_range_m=min(m.max_range_m, self.config.max_range_m),
-        )
         upd = np.flatnonzero(self.updated)
-        reach = max(m.max_range_m, m.no_return_clear_m)
-        pts = [traj[upd, :2]]
-        for i in upd:
-            r = self.scans[i].ranges.astype(np.float64)
-            ok = np.isfinite(r) & (r <= reach)
-            a = self.scans[i].angles[ok] + traj[i, 2]
-            pts.append(
-                np.stack([traj[i, 0] + r[ok] * np.cos(a), traj[i, 1] + r[ok] * np.sin(a)], 1)
-            )
-        allp = np.concatenate(pts)
-        res = self.config.resolution_m
-        lo = np.floor((allp.min(axis=0) - margin_m) / res) * res
-        hi = allp.max(axis=0) + margin_m
-        w, h = (int(v) for v in np.ceil((hi - lo) / res))
-        grid = OccupancyGrid(np.zeros((h, w), dtype=np.float32), res, Pose2D(lo[0], lo[1]))
-        for i in upd:
-            integrate_scan(grid, self.scans[i], traj[i], m, lidar_pose=self.lidar_pose)
-        return grid
+        return map_from_scans(
+            [self.scans[i] for i in upd],
+            traj[upd],
+            self.config,
+            model,
+            lidar_pose=self.lidar_pose,
+            margin_m=margin_m,
+        )
+
+
+def map_from_scans(
+    scans: list[LaserScan],
+    poses: np.ndarray,
+    config: SlamConfig,
+    model: InverseSensorModelConfig | None = None,
+    *,
+    lidar_pose: np.ndarray | None = None,
+    margin_m: float = 1.0,
+) -> OccupancyGrid:
+    """Ray-cast ``scans`` at robot ``poses (K, 3)`` into a new log-odds grid at the SLAM
+    resolution that holds them all (plus ``margin_m``).
+
+    ``model`` defaults to :class:`InverseSensorModelConfig` with the SLAM config's
+    ``hit_depth_m``; ranges are cut at the SLAM's ``max_range_m``.
+    """
+    traj = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    m = model if model is not None else InverseSensorModelConfig(hit_depth_m=config.hit_depth_m)
+    m = replace(
+        m,
+        no_return_clear_m=min(m.no_return_clear_m, config.max_range_m),
+        max_range_m=min(m.max_range_m, config.max_range_m),
+    )
+    reach = max(m.max_range_m, m.no_return_clear_m)
+    pts = [traj[:, :2]]
+    for scan, p in zip(scans, traj, strict=True):
+        r = scan.ranges.astype(np.float64)
+        ok = np.isfinite(r) & (r <= reach)
+        a = scan.angles[ok] + p[2]
+        pts.append(np.stack([p[0] + r[ok] * np.cos(a), p[1] + r[ok] * np.sin(a)], 1))
+    allp = np.concatenate(pts)
+    res = config.resolution_m
+    lo = np.floor((allp.min(axis=0) - margin_m) / res) * res
+    hi = allp.max(axis=0) + margin_m
+    w, h = (int(v) for v in np.ceil((hi - lo) / res))
+    grid = OccupancyGrid(np.zeros((h, w), dtype=np.float32), res, Pose2D(lo[0], lo[1]))
+    for scan, p in zip(scans, traj, strict=True):
+        integrate_scan(grid, scan, p, m, lidar_pose=lidar_pose)
+    return grid
 
 
 def run_slam(

@@ -10,8 +10,8 @@ import pytest
 
 from hetnav.geometry import se2_between, se2_compose
 from hetnav.mapping.logs import Relation, read_relations, read_trajectory
-from hetnav.mapping.metrics import ate_rmse, cell_agreement, relation_errors
-from hetnav.types import OccupancyGrid, Pose2D
+from hetnav.mapping.metrics import ate_rmse, cell_agreement, relation_errors, rigid_alignment
+from hetnav.types import OccupancyGrid, Pose2D, wrap_angle
 
 
 def test_a_hand_checked_relation() -> None:
@@ -73,6 +73,10 @@ def test_ate_aligns_a_rigidly_moved_trajectory() -> None:
     truth = np.cumsum(rng.normal(0, 0.2, size=(100, 3)), axis=0)
     moved = se2_compose(np.array([1.0, 2.0, 0.7]), truth)
     assert ate_rmse(moved, truth) == pytest.approx(0.0, abs=1e-9)
+    t = rigid_alignment(moved, truth)  # undoes the move
+    back = se2_compose(t, moved)
+    np.testing.assert_allclose(back[:, :2], truth[:, :2], atol=1e-9)
+    np.testing.assert_allclose(wrap_angle(back[:, 2] - truth[:, 2]), 0.0, atol=1e-9)
     assert ate_rmse(moved, truth, align=False) > 1.0
     noisy = truth.copy()
     noisy[:, :2] += rng.normal(0, 0.05, size=(100, 2))
