@@ -24,7 +24,8 @@ def save_map_png(
     dpi: int = 150,
 ) -> Path:
     """Draw ``grid`` (white free, black occupied, grey unknown; north up) with
-    ``trajectories`` (name -> ``(N, 2+)`` world poses [m]) and write a PNG to ``path``."""
+    ``trajectories`` (name -> ``(N, 2+)`` world poses [m], cut at the map's extent) and write
+    a PNG to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -52,6 +53,8 @@ def save_map_png(
             ax.plot(t[:, 0], t[:, 1], "-", color=colour, lw=0.8, label=name)
         if trajectories:
             ax.legend(loc="upper right", fontsize=7)
+        ax.set_xlim(x0, x1)  # the map's extent: a trajectory that leaves it is cut
+        ax.set_ylim(y0, y1)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_aspect("equal")
