@@ -20,11 +20,13 @@ BENCHES: dict[str, str] = {
     "sensors": "hetnav.bench.sensors",
     "fusion": "hetnav.bench.fusion",
     "planning": "hetnav.bench.planning",
+    "mapping": "hetnav.bench.mapping",
 }
 
 #: ``hetnav eval NAME`` -> module
 EVALS: dict[str, str] = {
     "fusion": "hetnav.fusion.evaluate",
+    "mapping": "hetnav.mapping.evaluate_sim",
 }
 
 
