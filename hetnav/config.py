@@ -21,6 +21,7 @@ from hetnav.geometry import R_BODY_OPTICAL, make_transform
 from hetnav.types import CameraIntrinsics
 
 __all__ = [
+    "AmclConfig",
     "CameraConfig",
     "LidarConfig",
     "OdometryNoiseConfig",
@@ -215,6 +216,94 @@ class PlannerConfig:
         _positive("trigger_distance_m", self.trigger_distance_m)
         if self.max_expansions < 1:
             raise ValueError(f"max_expansions: must be >= 1, got {self.max_expansions}")
+
+
+@dataclass(frozen=True)
+class AmclConfig:
+    """Adaptive Monte Carlo localization (:mod:`hetnav.localization`).
+
+    Names and defaults are nav2_amcl's (``nav2_params.yaml``); units in the comments. The
+    fields below the first block are not nav2 parameters: amcl hard-codes the KLD bin size,
+    its initial-pose covariance defaults come from ROS 1 amcl, and the ``lost_*`` thresholds
+    decide when :meth:`hetnav.localization.Amcl.pose` raises ``LocalizationLost``.
+
+    nav2 ships with recovery disabled (``recovery_alpha_slow = recovery_alpha_fast = 0``);
+    ROS 1 amcl's documentation suggests 0.001 and 0.1, which enable augmented MCL.
+    """
+
+    # -- nav2_amcl parameters, nav2 defaults ----------------------------------------------
+    alpha1: float = 0.2  # rotation noise from rotation [rad^2/rad^2]
+    alpha2: float = 0.2  # rotation noise from translation [rad^2/m^2]
+    alpha3: float = 0.2  # translation noise from translation [m^2/m^2]
+    alpha4: float = 0.2  # translation noise from rotation [m^2/rad^2]
+    laser_likelihood_max_dist: float = 2.0  # [m] distance-transform cap of the field
+    laser_max_range: float = 100.0  # [m] beams at or beyond min(this, scan.range_max) skipped
+    laser_min_range: float = -1.0  # [m] beams below max(this, scan.range_min) skipped
+    max_beams: int = 60  # beams used per scan, evenly spaced
+    max_particles: int = 2000
+    min_particles: int = 500
+    pf_err: float = 0.05  # KLD bound epsilon
+    pf_z: float = 0.99  # KLD upper standard normal quantile, used as given (as amcl does)
+    recovery_alpha_slow: float = 0.0  # long-term likelihood average rate (0: off)
+    recovery_alpha_fast: float = 0.0  # short-term likelihood average rate (0: off)
+    resample_interval: int = 1  # filter updates between resamplings
+    sigma_hit: float = 0.2  # [m] std of the hit Gaussian
+    update_min_a: float = 0.2  # [rad] rotation that triggers a filter update
+    update_min_d: float = 0.25  # [m] translation that triggers a filter update
+    z_hit: float = 0.5  # mixture weight of the hit Gaussian
+    z_rand: float = 0.5  # mixture weight of the uniform random-range term
+
+    # -- beyond nav2's parameter list ------------------------------------------------------
+    selective_resampling: bool = False  # ROS 1 amcl: resample only when N_eff < N / 2
+    recovery_per_beam: bool = True  # w_slow / w_fast follow the per-beam geometric mean
+    kld_bin_xy_m: float = 0.5  # [m] KLD / cluster histogram bin (amcl's kd-tree)
+    kld_bin_yaw_rad: float = math.radians(10.0)  # [rad]
+    initial_std_xy_m: float = 0.5  # [m] ROS 1 amcl initial_cov_xx = initial_cov_yy = 0.25
+    initial_std_yaw_rad: float = math.pi / 12.0  # [rad] ROS 1 amcl initial_cov_aa
+    lost_std_xy_m: float = 1.0  # [m] dominant cluster's largest position std beyond which lost
+    lost_std_yaw_rad: float = math.radians(45.0)  # [rad] its yaw std beyond which lost
+    lost_min_cluster_weight: float = 0.2  # dominant cluster weight below which lost
+
+    def __post_init__(self) -> None:
+        for f in ("alpha1", "alpha2", "alpha3", "alpha4"):
+            _nonneg(f, getattr(self, f))
+        for f in ("laser_likelihood_max_dist", "laser_max_range", "sigma_hit"):
+            _positive(f, getattr(self, f))
+        for f in ("kld_bin_xy_m", "kld_bin_yaw_rad", "lost_std_xy_m", "lost_std_yaw_rad"):
+            _positive(f, getattr(self, f))
+        for f in ("update_min_a", "update_min_d", "initial_std_xy_m", "initial_std_yaw_rad"):
+            _nonneg(f, getattr(self, f))
+        if self.max_beams < 2:
+            raise ValueError(f"max_beams: must be >= 2, got {self.max_beams}")
+        if self.min_particles < 1:
+            raise ValueError(f"min_particles: must be >= 1, got {self.min_particles}")
+        if self.max_particles < self.min_particles:
+            raise ValueError(
+                f"max_particles: must be >= min_particles ({self.min_particles}), "
+                f"got {self.max_particles}"
+            )
+        if not 0 < self.pf_err < 1:
+            raise ValueError(f"pf_err: must be in (0, 1), got {self.pf_err}")
+        _positive("pf_z", self.pf_z)
+        for f in ("recovery_alpha_slow", "recovery_alpha_fast"):
+            v = getattr(self, f)
+            if not 0 <= v <= 1:
+                raise ValueError(f"{f}: must be in [0, 1], got {v}")
+        if self.resample_interval < 1:
+            raise ValueError(f"resample_interval: must be >= 1, got {self.resample_interval}")
+        for f in ("z_hit", "z_rand"):
+            _nonneg(f, getattr(self, f))
+        if self.z_hit + self.z_rand <= 0:
+            raise ValueError("z_hit/z_rand: at least one must be > 0")
+        if not 0 <= self.lost_min_cluster_weight <= 1:
+            raise ValueError(
+                f"lost_min_cluster_weight: must be in [0, 1], got {self.lost_min_cluster_weight}"
+            )
+
+    @property
+    def recovery(self) -> bool:
+        """Whether augmented MCL's random-particle injection is on."""
+        return 0.0 < self.recovery_alpha_slow < self.recovery_alpha_fast
 
 
 _NUMERIC = (int, float)

@@ -1,0 +1,108 @@
+"""Resampling: low-variance (systematic) draws, KLD-sampling's sample-size bound, and the
+histogram bins that both KLD-sampling and the pose clustering count.
+
+KLD-sampling (Fox, "Adapting the sample size in particle filters through KLD-sampling",
+IJRR 22(12), 2003): with ``k`` occupied histogram bins, the number of samples that keeps the
+Kullback-Leibler distance between the sample-based and the true posterior below ``err`` with
+probability ``1 - delta`` is (the Wilson-Hilferty approximation of the chi-square quantile)
+
+``n = (k - 1) / (2 err) * (1 - 2 / (9 (k - 1)) + sqrt(2 / (9 (k - 1))) z)^3``
+
+with ``z`` the upper ``1 - delta`` quantile of the standard normal. amcl (and so nav2) passes
+``pf_z = 0.99`` as ``z`` itself; we do the same so that the defaults mean what they mean there.
+Samples are drawn one after another until their count exceeds ``n`` of the bins they occupy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "kld_limit",
+    "kld_sample_count",
+    "linear_bin_keys",
+    "low_variance_indices",
+    "n_yaw_bins",
+    "pose_bins",
+]
+
+
+def kld_limit(k: np.ndarray | int, err: float, z: float, n_min: int, n_max: int) -> np.ndarray:
+    """KLD bound on the sample count for ``k`` occupied bins, clipped to ``[n_min, n_max]``;
+    ``k <= 1`` gives ``n_max`` (as amcl's ``pf_resample_limit``).
+
+    k : (...) array_like of int
+    Returns (...) ndarray of int64.
+    """
+    kk = np.asarray(k, dtype=np.float64)
+    km1 = np.maximum(kk - 1.0, 1.0)
+    b = 2.0 / (9.0 * km1)
+    x = 1.0 - b + np.sqrt(b) * z
+    n = np.ceil(km1 / (2.0 * err) * x**3)
+    n = np.where(kk <= 1, n_max, np.clip(n, n_min, n_max))
+    return n.astype(np.int64)
+
+
+def pose_bins(poses: np.ndarray, bin_xy_m: float, bin_yaw_rad: float) -> np.ndarray:
+    """Histogram bin of each pose: ``(N, 3) int64`` ``[floor(x / b), floor(y / b), yaw bin]``;
+    the yaw bin is ``floor((theta + pi) / bin_yaw)`` modulo the number of yaw bins
+    ``ceil(2 pi / bin_yaw)``, so bins wrap at the half-turn."""
+    p = np.asarray(poses, dtype=np.float64)
+    n_yaw = n_yaw_bins(bin_yaw_rad)
+    out = np.empty((p.shape[0], 3), dtype=np.int64)
+    out[:, 0] = np.floor(p[:, 0] / bin_xy_m)
+    out[:, 1] = np.floor(p[:, 1] / bin_xy_m)
+    out[:, 2] = np.floor((p[:, 2] + math.pi) / bin_yaw_rad).astype(np.int64) % n_yaw
+    return out
+
+
+def n_yaw_bins(bin_yaw_rad: float) -> int:
+    """Number of yaw bins in a full turn."""
+    return max(int(math.ceil(2.0 * math.pi / bin_yaw_rad - 1e-9)), 1)
+
+
+def linear_bin_keys(bins: np.ndarray, n_yaw: int) -> np.ndarray:
+    """One int64 key per bin row ``(N, 3)``, equal exactly when the rows are equal."""
+    b = np.asarray(bins, dtype=np.int64)
+    # x and y bins within +-2^20 (+-524 km at 0.5 m bins) fit in 21 bits each
+    return ((b[:, 0] + (1 << 20)) << 32) | ((b[:, 1] + (1 << 20)) << 8) | b[:, 2]
+
+
+def kld_sample_count(keys: np.ndarray, err: float, z: float, n_min: int, n_max: int) -> int:
+    """How many of the samples in draw order ``keys (M,)`` (their bin keys) KLD-sampling
+    keeps: the first ``n`` with ``n`` greater than the bound of the bins the first ``n``
+    occupy, at least ``n_min`` and at most ``min(n_max, M)`` (amcl's sequential rule)."""
+    keys = np.asarray(keys)
+    m = keys.size
+    if m == 0:
+        return 0
+    _, first = np.unique(keys, return_index=True)
+    new_bin = np.zeros(m, dtype=np.int64)
+    new_bin[first] = 1
+    k = np.cumsum(new_bin)  # bins occupied by the first n = 1..M samples
+    n = np.arange(1, m + 1)
+    stop = np.flatnonzero(n > kld_limit(k, err, z, n_min, n_max))
+    count = int(stop[0]) + 1 if stop.size else m
+    return int(min(max(count, min(n_min, m)), n_max, m))
+
+
+def low_variance_indices(weights: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Low-variance (systematic) resampling (Probabilistic Robotics, Table 4.4).
+
+    One uniform offset ``u`` in ``[0, 1/n)``; sample ``j`` takes the particle whose cumulative
+    weight interval holds ``u + j / n``. Each particle is drawn ``floor(n w)`` or
+    ``ceil(n w)`` times.
+
+    weights : (N,) ndarray of float, non-negative, summing to 1
+    Returns (n,) ndarray of int64, sorted.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    if n <= 0:
+        return np.empty(0, dtype=np.int64)
+    c = np.cumsum(w)
+    c /= c[-1]
+    u = (rng.random() + np.arange(n)) / n
+    idx = np.searchsorted(c, u, side="right")
+    return np.minimum(idx, w.size - 1).astype(np.int64)
