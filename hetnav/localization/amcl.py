@@ -99,6 +99,7 @@ class Amcl:
         self._alphas = (c.alpha1, c.alpha2, c.alpha3, c.alpha4)
         self._particles = np.zeros((0, 3))
         self._log_w = np.zeros(0)
+        self._injected = np.zeros(0, dtype=bool)
         self._odom: Pose2D | None = None
         self._log_w_slow: float | None = None
         self._log_w_fast: float | None = None
@@ -144,6 +145,7 @@ class Amcl:
     def _reset_state(self, particles: np.ndarray) -> None:
         self._particles = particles
         self._log_w = np.full(particles.shape[0], -math.log(particles.shape[0]))
+        self._injected = np.zeros(particles.shape[0], dtype=bool)
         self._log_w_slow = None
         self._log_w_fast = None
         self._force_update = True
@@ -232,11 +234,14 @@ class Amcl:
             total = float(logsumexp(lw))
             if math.isfinite(total):
                 self._log_w = lw - total
-                if self.config.recovery_per_beam:
-                    log_w_avg = float(logsumexp(old + ll / len(beams)))
-                else:
-                    log_w_avg = total
-                self._update_averages(log_w_avg)
+                # the average likelihood of the carried-over belief: the samples injected at
+                # the last resampling do not count (else they would keep it low by
+                # themselves and injection would feed itself)
+                kept = ~self._injected
+                if kept.any():
+                    lik = ll / len(beams) if self.config.recovery_per_beam else ll
+                    log_w_avg = float(logsumexp(old[kept] + lik[kept]) - logsumexp(old[kept]))
+                    self._update_averages(log_w_avg)
         self._estimate = estimate_pose(self._particles, self.weights, self.config)
 
     def _update_averages(self, log_w_avg: float) -> None:
@@ -259,14 +264,17 @@ class Amcl:
         m = c.max_particles
         if w_diff == 0.0 and c.min_particles == m:
             new = self._particles[low_variance_indices(w, m, self.rng)]
+            n_rand = 0
         else:
-            new = self._kld_draw(w, w_diff)
-        if w_diff > 0.0:
+            new, n_rand = self._kld_draw(w, w_diff)
+        if w_diff > 0.0 and c.recovery_reset:
             self._log_w_slow = self._log_w_fast = None
         self._particles = new
         self._log_w = np.full(new.shape[0], -math.log(new.shape[0]))
+        self._injected = np.zeros(new.shape[0], dtype=bool)
+        self._injected[:n_rand] = True
 
-    def _kld_draw(self, w: np.ndarray, w_diff: float) -> np.ndarray:
+    def _kld_draw(self, w: np.ndarray, w_diff: float) -> tuple[np.ndarray, int]:
         """KLD-sampling with random injection; the drawn part is a low-variance resample."""
         c = self.config
         m = c.max_particles
@@ -290,7 +298,7 @@ class Amcl:
         n_rand = int(rand_slot[:n].sum())
         # the samples: those random poses, and a systematic resample for the rest
         kept = self._particles[low_variance_indices(w, n - n_rand, self.rng)]
-        return np.concatenate([rand_poses[:n_rand], kept], axis=0)
+        return np.concatenate([rand_poses[:n_rand], kept], axis=0), n_rand
 
     # -- output -------------------------------------------------------------------------------
     def estimate(self) -> PoseEstimate:
