@@ -257,7 +257,6 @@ class AmclConfig:
 
     # -- beyond nav2's parameter list ------------------------------------------------------
     selective_resampling: bool = False  # ROS 1 amcl: resample only when N_eff < N / 2
-    recovery_per_beam: bool = True  # w_slow / w_fast follow the per-beam geometric mean
     recovery_reset: bool = True  # amcl: restart w_slow / w_fast after an injection
     kld_bin_xy_m: float = 0.5  # [m] KLD / cluster histogram bin (amcl's kd-tree)
     kld_bin_yaw_rad: float = math.radians(10.0)  # [rad]

@@ -24,13 +24,12 @@ the first after an (re)initialisation always update):
 Differences from amcl, all deliberate: weights are the product of the beams' likelihoods in
 log space (amcl sums their cubes); the update trigger is the Euclidean translation, not
 ``|dx|`` or ``|dy|`` separately; yaw bins of the histogram wrap at the half-turn; the average
-likelihood ``w_avg`` is the weighted mean of the particles' likelihoods (amcl divides the sum
-of unnormalised weights by the sample count, which makes it depend on the count). With
-``recovery_per_beam`` (the default) the running averages follow the per-beam geometric mean
-likelihood ``exp(log p(z | x) / B)``, so that their ratio measures how well the beams fit,
-not how many beams a scan happened to have: with a product over 60 beams the scan likelihood
-swings by many orders of magnitude between places of one map, which would read as a
-kidnapping.
+likelihood ``w_avg`` is the weighted mean of the likelihoods of the belief carried over from
+the last update, the samples injected at the last resampling left out (amcl averages over
+all samples and divides by their count: random samples then keep ``w_avg`` low by
+themselves, so injection feeds itself, which amcl stops by restarting both averages after
+every injection; that restart is ``recovery_reset``, on by default, and with it a failed
+first injection is not followed by another).
 """
 
 from __future__ import annotations
@@ -38,7 +37,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import logsumexp
 
 from hetnav.config import AmclConfig
 from hetnav.errors import LocalizationLost
@@ -49,6 +47,7 @@ from hetnav.localization.motion import sample_diff_motion
 from hetnav.localization.resample import (
     kld_sample_count,
     linear_bin_keys,
+    log_sum_exp,
     low_variance_indices,
     n_yaw_bins,
     pose_bins,
@@ -231,7 +230,7 @@ class Amcl:
             ll = self.field.log_likelihood(self._particles, beams, self.laser_pose)
             old = self._log_w
             lw = old + ll
-            total = float(logsumexp(lw))
+            total = float(log_sum_exp(lw))
             if math.isfinite(total):
                 self._log_w = lw - total
                 # the average likelihood of the carried-over belief: the samples injected at
@@ -239,8 +238,7 @@ class Amcl:
                 # themselves and injection would feed itself)
                 kept = ~self._injected
                 if kept.any():
-                    lik = ll / len(beams) if self.config.recovery_per_beam else ll
-                    log_w_avg = float(logsumexp(old[kept] + lik[kept]) - logsumexp(old[kept]))
+                    log_w_avg = float(log_sum_exp(old[kept] + ll[kept]) - log_sum_exp(old[kept]))
                     self._update_averages(log_w_avg)
         self._estimate = estimate_pose(self._particles, self.weights, self.config)
 

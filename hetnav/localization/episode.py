@@ -17,9 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from hetnav.config import AmclConfig, PlannerConfig, SimConfig
+from hetnav.config import AmclConfig, PlannerConfig, SimConfig, SlamConfig
 from hetnav.errors import PlanningError
 from hetnav.localization.amcl import Amcl
+from hetnav.mapping.logs import ScanLog
+from hetnav.mapping.slam import run_slam
 from hetnav.metrics import pose_errors
 from hetnav.planning.costmap import Costmap
 from hetnav.planning.replan import plan_on_costmap, remaining_path
@@ -38,6 +40,7 @@ __all__ = [
     "run_global",
     "run_kidnap",
     "run_tracking",
+    "slam_map",
 ]
 
 #: nav2's system-test tolerance for a localized robot [m], and our yaw tolerance [rad]
@@ -318,3 +321,49 @@ def run_kidnap(
         b = _drive(env, amcl, driver, obs, info, n_updates=after_updates, max_steps=max_steps)
     parts = [head[i] + b[i] for i in range(4)] + [head[4] + b[4], head[5] + b[5]]
     return _trace(parts, kidnap_update=len(head[0]))
+
+
+def slam_map(
+    spec: WorldSpec,
+    seed: int,
+    *,
+    sim: SimConfig | None = None,
+    slam: SlamConfig | None = None,
+    max_steps: int = 3000,
+) -> tuple[OccupancyGrid, ScanLog]:
+    """The "map from SLAM": drive from the world's start to its goal, log every scan with
+    its wheel odometry, and run :func:`hetnav.mapping.slam.run_slam` on the log, its first
+    pose the true start (so that the map's frame is the world's).
+
+    Returns the SLAM map and the log it was built from.
+    """
+    stamps: list[float] = []
+    odom: list[np.ndarray] = []
+    ranges: list[np.ndarray] = []
+    with NavEnv(spec, sim or SimConfig(render_camera=False)) as env:
+        obs, info = env.reset(seed=seed)
+        driver = Driver(spec, stream(seed, "world"))
+        driver.set_goal(info["pose"], np.array([spec.goal.x, spec.goal.y]))
+        rc = env.config.robot
+        scan0 = obs["scan"]
+        for _ in range(max_steps):
+            if obs["scan"] is not None:
+                stamps.append(obs["scan"].stamp)
+                odom.append(obs["odom"].pose.as_array())
+                ranges.append(obs["scan"].ranges)
+            cmd = driver.command(info["pose"], rc.v_max, rc.w_max)
+            if cmd is None:
+                break
+            obs, _, _, _, info = env.step(cmd)
+    log = ScanLog(
+        np.array(stamps),
+        np.array(odom).reshape(-1, 3),
+        np.stack(ranges),
+        scan0.angle_min,
+        scan0.angle_increment,
+        scan0.range_min,
+        scan0.range_max,
+        source=f"{spec.name} seed {seed}",
+    )
+    result = run_slam(log, slam, rng=stream(seed, "particles"), initial_pose=spec.start)
+    return result.grid, log

@@ -19,12 +19,11 @@ import itertools
 import math
 from dataclasses import dataclass, replace
 
+import numba
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from hetnav.config import AmclConfig
-from hetnav.localization.resample import linear_bin_keys, n_yaw_bins, pose_bins
+from hetnav.localization.resample import bin_key, linear_bin_keys, n_yaw_bins, pose_bins
 from hetnav.types import Pose2D, wrap_angle
 
 __all__ = ["PoseEstimate", "cluster_particles", "estimate_pose", "weighted_pose_stats"]
@@ -90,6 +89,69 @@ def weighted_pose_stats(poses: np.ndarray, weights: np.ndarray) -> tuple[np.ndar
     return mean, cov
 
 
+@numba.njit(cache=True, nogil=True)
+def _find(parent: np.ndarray, i: int) -> int:  # pragma: no cover - compiled
+    root = i
+    while parent[root] != root:
+        root = parent[root]
+    while parent[i] != root:  # path compression
+        nxt = parent[i]
+        parent[i] = root
+        i = nxt
+    return root
+
+
+@numba.njit(cache=True, nogil=True)
+def _label_bins(keys, bins, offsets, n_yaw):  # pragma: no cover - compiled
+    """Connected components of the occupied bins; returns ``(labels (N,), count)``.
+
+    keys : (N,) int64 bin key of each pose; bins : (N, 3) int64 its bin
+    offsets : (13, 3) int64 half of the 26 neighbour offsets
+    """
+    n = keys.shape[0]
+    order = np.argsort(keys)
+    ukeys = np.empty(n, dtype=np.int64)
+    urow = np.empty(n, dtype=np.int64)  # a pose in each unique bin
+    inv = np.empty(n, dtype=np.int64)
+    k = -1
+    for j in range(n):
+        i = order[j]
+        if k < 0 or keys[i] != ukeys[k]:
+            k += 1
+            ukeys[k] = keys[i]
+            urow[k] = i
+        inv[i] = k
+    k += 1
+    ukeys = ukeys[:k]
+    parent = np.arange(k)
+    nb = np.empty((1, 3), dtype=np.int64)
+    for u in range(k):
+        r = urow[u]
+        for o in range(offsets.shape[0]):
+            nb[0, 0] = bins[r, 0] + offsets[o, 0]
+            nb[0, 1] = bins[r, 1] + offsets[o, 1]
+            nb[0, 2] = (bins[r, 2] + offsets[o, 2]) % n_yaw
+            key = bin_key(nb[0, 0], nb[0, 1], nb[0, 2])
+            pos = np.searchsorted(ukeys, key)
+            if pos < k and ukeys[pos] == key:
+                a = _find(parent, u)
+                b = _find(parent, pos)
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+    label = np.full(k, -1, dtype=np.int64)
+    count = 0
+    for u in range(k):
+        root = _find(parent, u)
+        if label[root] < 0:
+            label[root] = count
+            count += 1
+        label[u] = label[root]
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        out[i] = label[inv[i]]
+    return out, count
+
+
 def cluster_particles(
     poses: np.ndarray, bin_xy_m: float, bin_yaw_rad: float
 ) -> tuple[np.ndarray, int]:
@@ -97,26 +159,11 @@ def cluster_particles(
     touching histogram bins share a label (see the module docstring)."""
     n_yaw = n_yaw_bins(bin_yaw_rad)
     bins = pose_bins(poses, bin_xy_m, bin_yaw_rad)
+    if bins.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64), 0
     keys = linear_bin_keys(bins, n_yaw)
-    ukeys, first, inv = np.unique(keys, return_index=True, return_inverse=True)
-    k = ukeys.size
-    ub = bins[first]
-    src: list[np.ndarray] = []
-    dst: list[np.ndarray] = []
-    node = np.arange(k)
-    for off in _OFFSETS:
-        nb = ub + off
-        nb[:, 2] %= n_yaw
-        nk = linear_bin_keys(nb, n_yaw)
-        pos = np.minimum(np.searchsorted(ukeys, nk), k - 1)
-        hit = ukeys[pos] == nk
-        src.append(node[hit])
-        dst.append(pos[hit])
-    s = np.concatenate(src)
-    d = np.concatenate(dst)
-    graph = coo_matrix((np.ones(s.size, dtype=np.int8), (s, d)), shape=(k, k))
-    n_comp, lab = connected_components(graph, directed=False)
-    return lab[inv.reshape(-1)].astype(np.int64), int(n_comp)
+    labels, count = _label_bins(keys, bins, _OFFSETS, n_yaw)
+    return labels, int(count)
 
 
 def estimate_pose(poses: np.ndarray, weights: np.ndarray, config: AmclConfig) -> PoseEstimate:

@@ -17,12 +17,15 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 __all__ = [
+    "bin_key",
     "kld_limit",
     "kld_sample_count",
     "linear_bin_keys",
+    "log_sum_exp",
     "low_variance_indices",
     "n_yaw_bins",
     "pose_bins",
@@ -63,11 +66,23 @@ def n_yaw_bins(bin_yaw_rad: float) -> int:
     return max(int(math.ceil(2.0 * math.pi / bin_yaw_rad - 1e-9)), 1)
 
 
+# x and y bins within +-2^20 (+-524 km at 0.5 m bins) fit in 21 bits each, yaw bins in 8
+_XY_SHIFT = 1 << 20
+
+
+@numba.njit(cache=True, inline="always")
+def bin_key(bx: int, by: int, byaw: int) -> int:  # pragma: no cover - compiled
+    """The int64 key of bin ``(bx, by, byaw)`` (as :func:`linear_bin_keys`)."""
+    return ((bx + _XY_SHIFT) << 32) | ((by + _XY_SHIFT) << 8) | byaw
+
+
 def linear_bin_keys(bins: np.ndarray, n_yaw: int) -> np.ndarray:
-    """One int64 key per bin row ``(N, 3)``, equal exactly when the rows are equal."""
+    """One int64 key per bin row ``(N, 3)``, equal exactly when the rows are equal
+    (``n_yaw`` at most 256)."""
     b = np.asarray(bins, dtype=np.int64)
-    # x and y bins within +-2^20 (+-524 km at 0.5 m bins) fit in 21 bits each
-    return ((b[:, 0] + (1 << 20)) << 32) | ((b[:, 1] + (1 << 20)) << 8) | b[:, 2]
+    if n_yaw > 256:
+        raise ValueError(f"at most 256 yaw bins, got {n_yaw}")
+    return ((b[:, 0] + _XY_SHIFT) << 32) | ((b[:, 1] + _XY_SHIFT) << 8) | b[:, 2]
 
 
 def kld_sample_count(keys: np.ndarray, err: float, z: float, n_min: int, n_max: int) -> int:
@@ -86,6 +101,18 @@ def kld_sample_count(keys: np.ndarray, err: float, z: float, n_min: int, n_max: 
     stop = np.flatnonzero(n > kld_limit(k, err, z, n_min, n_max))
     count = int(stop[0]) + 1 if stop.size else m
     return int(min(max(count, min(n_min, m)), n_max, m))
+
+
+def log_sum_exp(x: np.ndarray) -> float:
+    """``log(sum(exp(x)))`` of ``x (N,)`` without overflow; ``-inf`` when empty or all
+    ``-inf``."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.size == 0:
+        return -math.inf
+    m = float(a.max())
+    if not math.isfinite(m):
+        return m
+    return m + math.log(float(np.exp(a - m).sum()))
 
 
 def low_variance_indices(weights: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
