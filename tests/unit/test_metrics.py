@@ -1,0 +1,34 @@
+"""Metrics defined in hetnav.metrics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hetnav.metrics import pose_errors, rmse, wilson_interval
+
+
+def test_wilson_interval_known_values():
+    # Wilson (1927) score interval, z = 1.96: values checked by hand from the formula
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    lo, hi = wilson_interval(5, 10)
+    assert (lo, hi) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    lo, hi = wilson_interval(38, 40)
+    assert (lo, hi) == pytest.approx((0.8350, 0.9862), abs=1e-4)
+    assert wilson_interval(40, 40)[1] == 1.0
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError):
+        wilson_interval(5, 4)
+
+
+def test_pose_errors_wrap_yaw_and_rmse():
+    est = np.array([[1.0, 1.0, math.pi - 0.1], [0.0, 0.0, 0.0]])
+    truth = np.array([[1.3, 1.4, -math.pi + 0.1], [0.0, 0.0, 0.0]])
+    e_xy, e_yaw = pose_errors(est, truth)
+    assert e_xy == pytest.approx([0.5, 0.0])
+    assert e_yaw == pytest.approx([-0.2, 0.0])
+    assert rmse(e_xy) == pytest.approx(math.sqrt(0.125))
+    assert math.isnan(rmse(np.zeros(0)))
