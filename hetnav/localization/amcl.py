@@ -39,7 +39,7 @@ import math
 import numpy as np
 
 from hetnav.config import AmclConfig
-from hetnav.errors import LocalizationLost
+from hetnav.errors import LocalizationLost, MapFormatError
 from hetnav.geometry import se2_between, se2_compose
 from hetnav.localization.estimate import PoseEstimate, estimate_pose
 from hetnav.localization.likelihood import LikelihoodField, select_beams
@@ -92,7 +92,7 @@ class Amcl:
         self.field = LikelihoodField(grid, self.config)
         iy, ix = np.nonzero(grid.trinary() == 0)
         if ix.size == 0:
-            raise LocalizationLost("the map has no free cell to put particles in")
+            raise MapFormatError("AMCL: the map has no free cell to put particles in")
         self._free_cells = np.stack([ix, iy], axis=-1)
         c = self.config
         self._alphas = (c.alpha1, c.alpha2, c.alpha3, c.alpha4)

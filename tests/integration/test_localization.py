@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from hetnav.cli import main
@@ -73,6 +74,14 @@ def test_tracking_on_the_map_from_ground_truth(world):
     assert rmse(tr.xy_error_m) <= 0.05
     assert math.degrees(rmse(tr.yaw_error_rad)) <= 1.0
     assert not tr.lost.any()
+
+
+def test_same_seed_same_episode(world):
+    spec, grid = world
+    one = run_tracking(spec, grid, AmclConfig(), 3)
+    two = run_tracking(spec, grid, AmclConfig(), 3)
+    assert np.array_equal(one.estimate, two.estimate)
+    assert np.array_equal(one.truth, two.truth)
 
 
 def test_tracking_on_the_map_from_slam(world):

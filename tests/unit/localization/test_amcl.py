@@ -158,3 +158,12 @@ def test_count_within_bounds_and_weights_normalised(room, seed, steps, recovery,
         assert np.all(w >= 0) and w.sum() == pytest.approx(1.0)
         assert np.all(np.isfinite(amcl.particles))
         assert np.all(np.abs(amcl.particles[:, 2]) <= math.pi)
+
+
+def test_a_map_without_free_cells_is_refused():
+    from hetnav.errors import MapFormatError
+    from hetnav.types import OccupancyGrid
+
+    grid = OccupancyGrid.from_occupancy(np.ones((10, 10), dtype=bool), 0.05)
+    with pytest.raises(MapFormatError, match="no free cell"):
+        Amcl(grid, AmclConfig(), rng=np.random.default_rng(0))

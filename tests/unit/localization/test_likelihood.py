@@ -42,8 +42,10 @@ def test_numba_kernel_equals_the_numpy_reference(room):
     p = np.column_stack(
         [rng.uniform(-3, 11, 3000), rng.uniform(-3, 9, 3000), rng.uniform(-np.pi, np.pi, 3000)]
     )
+    before = p.copy()
     fast = field.log_likelihood(p, beams)
     ref = field.log_likelihood_numpy(p, beams)
+    assert np.array_equal(p, before)  # inputs are not modified
     # float32 table against float64 formula
     assert fast == pytest.approx(ref, abs=1e-4 * len(beams))
     laser = Pose2D(0.2, -0.1, 0.3)
