@@ -11,7 +11,6 @@ filter update is compared with the true pose at that instant.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -137,29 +136,40 @@ class Driver:
 
 @dataclass
 class EpisodeTrace:
-    """What one episode recorded, one row per filter update.
+    """What one episode recorded, one row per filter update (and per simulator step).
 
-    truth, estimate : (K, 3) ndarray of float64, true and estimated poses
-    xy_error_m, yaw_error_rad : (K,) ndarray of float64
+    truth, estimate : (K, 3) ndarray of float64, true and estimated poses at each update
+    xy_error_m, yaw_error_rad : (K,) ndarray of float64, their differences
     lost : (K,) ndarray of bool, the estimate's ``lost`` flag
     n_particles : (K,) ndarray of int64
+    step_truth, step_estimate : (S, 3) true pose and the estimate carried by odometry
+        (:meth:`Amcl.pose_at`) at every simulator step, what a consumer of the pose sees
     kidnap_update : index of the first update after the kidnapping (-1: none)
     collisions : simulator steps that collided
-    steps : simulator steps taken
     """
 
     truth: np.ndarray
     estimate: np.ndarray
     lost: np.ndarray
     n_particles: np.ndarray
+    step_truth: np.ndarray
+    step_estimate: np.ndarray
     kidnap_update: int = -1
     collisions: int = 0
-    steps: int = 0
     xy_error_m: np.ndarray = field(init=False)
     yaw_error_rad: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.xy_error_m, self.yaw_error_rad = pose_errors(self.estimate, self.truth)
+
+    @property
+    def steps(self) -> int:
+        """Simulator steps taken."""
+        return int(self.step_truth.shape[0])
+
+    def step_errors(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(xy [m], yaw [rad])`` errors ``(S,)`` of the odometry-carried estimate."""
+        return pose_errors(self.step_estimate, self.step_truth)
 
     def converged(self, k: int) -> bool:
         """Whether update ``k`` is within :data:`CONVERGED_XY_M` and
@@ -179,37 +189,57 @@ class EpisodeTrace:
         return start + (int(bad[-1]) + 1 if bad.size else 0)
 
 
+@dataclass
+class _Recorder:
+    """Rows of an :class:`EpisodeTrace` as they come."""
+
+    truth: list[np.ndarray] = field(default_factory=list)
+    estimate: list[np.ndarray] = field(default_factory=list)
+    lost: list[bool] = field(default_factory=list)
+    count: list[int] = field(default_factory=list)
+    step_truth: list[np.ndarray] = field(default_factory=list)
+    step_estimate: list[np.ndarray] = field(default_factory=list)
+    collisions: int = 0
+
+    def trace(self, kidnap_update: int = -1) -> EpisodeTrace:
+        return EpisodeTrace(
+            np.array(self.truth).reshape(-1, 3),
+            np.array(self.estimate).reshape(-1, 3),
+            np.array(self.lost, dtype=bool),
+            np.array(self.count, dtype=np.int64),
+            np.array(self.step_truth).reshape(-1, 3),
+            np.array(self.step_estimate).reshape(-1, 3),
+            kidnap_update,
+            self.collisions,
+        )
+
+
 def _drive(
     env: NavEnv,
     amcl: Amcl,
     driver: Driver,
     obs: dict,
     info: dict,
+    rec: _Recorder,
     *,
     n_updates: int | None,
     max_steps: int,
-    on_update: Callable[[int], None] | None = None,
     stop_at_goal: bool = False,
-) -> tuple[list[np.ndarray], list[np.ndarray], list[bool], list[int], int, int, dict, dict]:
-    """Step until ``n_updates`` filter updates (or the goal with ``stop_at_goal``, or
-    ``max_steps``); a new random goal is drawn whenever one is reached."""
+) -> tuple[dict, dict]:
+    """Step until ``n_updates`` more filter updates (or the goal with ``stop_at_goal``, or
+    ``max_steps``), recording into ``rec``; a new random goal is drawn whenever one is
+    reached. Returns the last ``(obs, info)``."""
     rc = env.config.robot
-    truth: list[np.ndarray] = []
-    est: list[np.ndarray] = []
-    lost: list[bool] = []
-    count: list[int] = []
-    collisions = 0
-    steps = 0
-    while steps < max_steps and (n_updates is None or len(truth) < n_updates):
+    done = 0
+    for _ in range(max_steps):
         if obs["scan"] is not None and amcl.update(obs["odom"].pose, obs["scan"]):
             e = amcl.estimate()
-            truth.append(info["pose"].as_array())
-            est.append(e.pose.as_array())
-            lost.append(e.lost)
-            count.append(amcl.n_particles)
-            if on_update is not None:
-                on_update(len(truth))
-            if n_updates is not None and len(truth) >= n_updates:
+            rec.truth.append(info["pose"].as_array())
+            rec.estimate.append(e.pose.as_array())
+            rec.lost.append(e.lost)
+            rec.count.append(amcl.n_particles)
+            done += 1
+            if n_updates is not None and done >= n_updates:
                 break
         cmd = driver.command(info["pose"], rc.v_max, rc.w_max)
         if cmd is None:
@@ -218,22 +248,10 @@ def _drive(
             driver.set_goal(info["pose"])
             cmd = driver.command(info["pose"], rc.v_max, rc.w_max) or (0.0, 0.5)
         obs, _, _, _, info = env.step(cmd)
-        collisions += int(info["collision"])
-        steps += 1
-    return truth, est, lost, count, collisions, steps, obs, info
-
-
-def _trace(parts, kidnap_update: int = -1) -> EpisodeTrace:
-    truth, est, lost, count, collisions, steps = parts
-    return EpisodeTrace(
-        np.array(truth).reshape(-1, 3),
-        np.array(est).reshape(-1, 3),
-        np.array(lost, dtype=bool),
-        np.array(count, dtype=np.int64),
-        kidnap_update,
-        collisions,
-        steps,
-    )
+        rec.collisions += int(info["collision"])
+        rec.step_truth.append(info["pose"].as_array())
+        rec.step_estimate.append(amcl.pose_at(obs["odom"].pose).as_array())
+    return obs, info
 
 
 def run_tracking(
@@ -259,10 +277,19 @@ def run_tracking(
         amcl.initialize(info["pose"], cov)
         driver = Driver(spec, stream(seed, "world"))
         driver.set_goal(info["pose"], np.array([spec.goal.x, spec.goal.y]))
-        out = _drive(
-            env, amcl, driver, obs, info, n_updates=None, max_steps=max_steps, stop_at_goal=True
+        rec = _Recorder()
+        _drive(
+            env,
+            amcl,
+            driver,
+            obs,
+            info,
+            rec,
+            n_updates=None,
+            max_steps=max_steps,
+            stop_at_goal=True,
         )
-    return _trace(out[:6])
+    return rec.trace()
 
 
 def run_global(
@@ -284,8 +311,9 @@ def run_global(
         amcl = Amcl(grid, config, rng=stream(seed, "particles"))
         amcl.initialize_global()
         driver.set_goal(start)
-        out = _drive(env, amcl, driver, obs, info, n_updates=n_updates, max_steps=max_steps)
-    return _trace(out[:6])
+        rec = _Recorder()
+        _drive(env, amcl, driver, obs, info, rec, n_updates=n_updates, max_steps=max_steps)
+    return rec.trace()
 
 
 def run_kidnap(
@@ -311,16 +339,18 @@ def run_kidnap(
         amcl = Amcl(grid, config, rng=stream(seed, "particles"))
         amcl.initialize(start)
         driver.set_goal(start)
-        a = _drive(env, amcl, driver, obs, info, n_updates=before_updates, max_steps=max_steps)
-        *head, obs, info = a
+        rec = _Recorder()
+        obs, info = _drive(
+            env, amcl, driver, obs, info, rec, n_updates=before_updates, max_steps=max_steps
+        )
+        kidnap_update = len(rec.truth)
         target = driver.random_pose(info["pose"], min_jump_m)
         env.teleport(target)
         obs["scan"] = env.scan()
         info["pose"] = target
         driver.set_goal(target)
-        b = _drive(env, amcl, driver, obs, info, n_updates=after_updates, max_steps=max_steps)
-    parts = [head[i] + b[i] for i in range(4)] + [head[4] + b[4], head[5] + b[5]]
-    return _trace(parts, kidnap_update=len(head[0]))
+        _drive(env, amcl, driver, obs, info, rec, n_updates=after_updates, max_steps=max_steps)
+    return rec.trace(kidnap_update)
 
 
 def slam_map(

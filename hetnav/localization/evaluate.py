@@ -5,7 +5,9 @@ on the real Intel Research Lab data.
   about the true start (0.1 m, 3 deg); the RMSE of position and yaw over every filter
   update of the episode, on the map from ground truth (the LiDAR-plane band of the world's
   geometry) and on the map from SLAM (:func:`hetnav.mapping.slam.run_slam` over a drive of
-  the same route, seed 0). The figures are the worst episode's.
+  the same route, seed 0). The figures are the worst episode's. amcl publishes its pose at
+  updates; the rows "every step" also give the RMSE of the estimate carried forward by
+  odometry at every simulator step.
 * Global localization: ``--trials`` seeded trials spread over ``--trial-worlds`` (seed ``i``
   in world ``i mod K``): a random drivable start, particles uniform over free space, 20
   filter updates while driving to random goals; a success when the 20th estimate is within
@@ -128,6 +130,15 @@ def _tracking_rows(res: BenchResult, specs, config: AmclConfig, slam: bool) -> t
             )
             res.rows.append(
                 Row(f"tracking {name}, map from {label}", e_deg, "deg RMSE", TRACKING_TARGET_DEG)
+            )
+            s_xy, s_yaw = tr.step_errors()
+            res.rows.append(
+                Row(
+                    f"  every step (estimate carried by odometry), map from {label}",
+                    rmse(s_xy),
+                    "m RMSE",
+                    note=f"{tr.steps} steps, {math.degrees(rmse(s_yaw)):.2f} deg RMSE",
+                )
             )
     return worst_m, worst_deg
 
