@@ -56,7 +56,7 @@ SIM_AMCL_CONFIG = AmclConfig(
 )
 
 TRACKING_WORLDS = ("office-3", "office-4", "corridor-3", "corridor-5", "corridor-7")
-TRIAL_WORLDS = ("office-3", "office-4")
+TRIAL_WORLDS = TRACKING_WORLDS
 TRACKING_TARGET_M = 0.05
 TRACKING_TARGET_DEG = 1.0
 GLOBAL_TARGET = 0.95
