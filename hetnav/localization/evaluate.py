@@ -40,13 +40,15 @@ from hetnav.worldgen.spec import WorldSpec
 
 __all__ = ["SIM_AMCL_CONFIG", "add_arguments", "run"]
 
-#: the simulated runs' AMCL: nav2's defaults but for more particles (global localization
-#: over a whole 12 x 12 m office floor: with 20 000, 38 of the 40 trials converge, with
-#: 40 000, 39), a wider hit Gaussian (sigma_hit 0.6 m: the product of 60 beams' likelihoods
-#: is too sharp for particles spread over a whole building; at nav2's 0.2 m the first update
-#: collapses onto whichever particle fits best), and augmented MCL on (alpha_slow 0.001 as
-#: ROS 1 amcl suggests, alpha_fast 0.3 rather than 0.1 so that a kidnapping is noticed within
-#: a few updates), without amcl's restart of the averages after an injection
+#: the simulated runs' AMCL: nav2's defaults but for
+#: * more particles, for global localization over a whole 12 x 12 m office floor (of 40
+#:   trials in office-3 and office-4, 38 converged with 20 000 particles, 39 with 40 000);
+#: * a wider hit Gaussian, sigma_hit 0.6 m: the product of 60 beams' likelihoods is too
+#:   sharp for particles spread over a building (at nav2's 0.2 m the first update collapses
+#:   onto whichever particle fits best);
+#: * augmented MCL on: alpha_slow 0.001 as ROS 1 amcl suggests, alpha_fast 0.3 rather than
+#:   0.1 so that a kidnapping is noticed within a few updates, and no restart of the
+#:   averages after an injection.
 SIM_AMCL_CONFIG = AmclConfig(
     max_particles=40000,
     sigma_hit=0.6,
