@@ -9,7 +9,8 @@ the first after an (re)initialisation always update):
    ``diff`` model's noise (:mod:`hetnav.localization.motion`);
 2. sensor: log-weights gain each particle's scan log-likelihood
    (:mod:`hetnav.localization.likelihood`) and are normalised with log-sum-exp; the average
-   likelihood ``w_avg = sum_i w_i p(z | x_i)`` feeds the slow and fast running averages of
+   likelihood ``w_avg = sum_i w_i p(z | x_i) / sum_i w_i`` over the samples not injected at
+   the last resampling feeds the slow and fast running averages of
    augmented MCL (Probabilistic Robotics, Table 8.3),
    ``w_slow += alpha_slow (w_avg - w_slow)``, ``w_fast += alpha_fast (w_avg - w_fast)``,
    kept in log space;
@@ -19,7 +20,8 @@ the first after an (re)initialisation always update):
    is, with probability ``max(0, 1 - w_fast / w_slow)``, a uniform pose over the map's free
    space, else drawn from the set; KLD-sampling fixes how many (amcl's sequential rule on
    the histogram of the new samples), and the drawn part is a low-variance (systematic)
-   resample of that size. After an injection both averages restart, as in amcl.
+   resample of that size. After an injection both averages restart, as in amcl, unless
+   ``recovery_reset`` is off.
 
 Differences from amcl, all deliberate: weights are the product of the beams' likelihoods in
 log space (amcl sums their cubes); the update trigger is the Euclidean translation, not
