@@ -21,12 +21,14 @@ BENCHES: dict[str, str] = {
     "fusion": "hetnav.bench.fusion",
     "planning": "hetnav.bench.planning",
     "mapping": "hetnav.bench.mapping",
+    "localization": "hetnav.bench.localization",
 }
 
 #: ``hetnav eval NAME`` -> module
 EVALS: dict[str, str] = {
     "fusion": "hetnav.fusion.evaluate",
     "mapping": "hetnav.mapping.evaluate_sim",
+    "localization": "hetnav.localization.evaluate",
 }
 
 
