@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "hetnav.worldgen.cli",
     "hetnav.bench.cli",
     "hetnav.planning.cli",
+    "hetnav.perception.cli",
 )
 
 EXIT_USAGE = 2

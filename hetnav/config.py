@@ -26,6 +26,10 @@ __all__ = [
     "OdometryNoiseConfig",
     "PlannerConfig",
     "RobotConfig",
+    "SegDataConfig",
+    "SegModelConfig",
+    "SegPostConfig",
+    "SegTrainConfig",
     "SimConfig",
     "from_mapping",
     "load_toml",
@@ -215,6 +219,177 @@ class PlannerConfig:
         _positive("trigger_distance_m", self.trigger_distance_m)
         if self.max_expansions < 1:
             raise ValueError(f"max_expansions: must be >= 1, got {self.max_expansions}")
+
+
+def _int_tuple(obj: Any, name: str, n: int) -> None:
+    """Coerce ``obj.name`` (a list from TOML, or a tuple) to a tuple of ``n`` positive ints."""
+    v = getattr(obj, name)
+    if (
+        not isinstance(v, list | tuple)
+        or len(v) != n
+        or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in v)
+    ):
+        raise ValueError(f"{name}: must be {n} positive integers, got {v!r}")
+    object.__setattr__(obj, name, tuple(int(x) for x in v))
+
+
+@dataclass(frozen=True)
+class SegDataConfig:
+    """The segmentation data set rendered from the world generators (``hetnav data seg``).
+
+    Images are rendered at ``render_width x render_height`` (the paper's 512x288, Table 1)
+    and cropped to the network input ``input_width x input_height`` (512x256): a centred
+    crop for evaluation, which is exactly the robot's 512x256 camera, a random vertical
+    offset for training. Each split draws its worlds from its own range of world seeds
+    (:data:`hetnav.perception.datasets.SPLIT_SEED_OFFSETS`), so splits never share a world.
+    """
+
+    n_train: int = 1200  # the paper used 350 training images; more worlds help the CPU budget
+    n_val: int = 92  # the paper's 92 validation images
+    n_test: int = 200  # held-out test split, disjoint world seeds
+    n_ood: int = 200  # out-of-distribution split (unseen textures, colours, placements)
+    images_per_world: int = 4
+    render_width: int = 512
+    render_height: int = 288
+    input_width: int = 512
+    input_height: int = 256
+    max_added_obstacles: int = 4  # obstacles of every kind added in view, per image
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for f in ("n_train", "n_val", "n_test", "n_ood"):
+            if getattr(self, f) < 0:
+                raise ValueError(f"{f}: must be >= 0, got {getattr(self, f)}")
+        if self.images_per_world < 1:
+            raise ValueError(f"images_per_world: must be >= 1, got {self.images_per_world}")
+        if self.input_width > self.render_width or self.input_height > self.render_height:
+            raise ValueError(
+                f"input_width/input_height: the input {self.input_width}x{self.input_height} "
+                f"must fit in the render {self.render_width}x{self.render_height}"
+            )
+        if self.input_width % 32 or self.input_height % 32:
+            raise ValueError(
+                f"input_width/input_height: must be multiples of 32 (the net's stride), "
+                f"got {self.input_width}x{self.input_height}"
+            )
+        if self.max_added_obstacles < 0:
+            raise ValueError(f"max_added_obstacles: must be >= 0, got {self.max_added_obstacles}")
+        if self.seed < 0:
+            raise ValueError(f"seed: must be >= 0, got {self.seed}")
+
+
+@dataclass(frozen=True)
+class SegModelConfig:
+    """A FasterSeg-shaped network (:class:`hetnav.perception.nets.FasterSegNet`).
+
+    The defaults are the shipped student; :meth:`teacher` gives the wider, deeper teacher.
+    """
+
+    classes: tuple[str, ...] = ("road", "wall", "obstacle")
+    stem: tuple[int, int, int] = (16, 32, 48)  # channels of the three stride-2 stem convs
+    widths: tuple[int, int, int] = (48, 96, 128)  # branches at strides 8, 16, 32
+    depths: tuple[int, int, int] = (1, 2, 2)  # residual blocks per branch
+    head: int = 48  # channels of the stride-8 fusion head
+
+    def __post_init__(self) -> None:
+        c = self.classes
+        if (
+            not isinstance(c, list | tuple)
+            or len(c) < 2
+            or not all(isinstance(x, str) and x for x in c)
+            or len(set(c)) != len(c)
+        ):
+            raise ValueError(f"classes: must be at least 2 distinct names, got {c!r}")
+        object.__setattr__(self, "classes", tuple(c))
+        for f in ("stem", "widths", "depths"):
+            _int_tuple(self, f, 3)
+        if self.head < 1:
+            raise ValueError(f"head: must be >= 1, got {self.head}")
+
+    @classmethod
+    def teacher(cls) -> SegModelConfig:
+        """The teacher: about 2.7x the student's parameters and multiply-adds."""
+        return cls(stem=(32, 48, 64), widths=(64, 128, 192), depths=(2, 3, 3), head=64)
+
+
+@dataclass(frozen=True)
+class SegPostConfig:
+    """From obstacle pixels to obstacle instances (:func:`hetnav.perception.segmentation.
+    obstacle_instances`): an opening removes specks, a closing bridges small gaps between parts
+    of one obstacle (the paper's Fig. 3d-e), then 8-connected components no smaller than
+    ``min_area_px`` become instances."""
+
+    open_px: int = 3  # square structuring element of the opening (1: no opening)
+    close_px: int = 5  # square structuring element of the closing (1: no closing)
+    min_area_px: int = 50  # smaller components are dropped as noise
+    connectivity: int = 8
+
+    def __post_init__(self) -> None:
+        for f in ("open_px", "close_px", "min_area_px"):
+            if getattr(self, f) < 1:
+                raise ValueError(f"{f}: must be >= 1, got {getattr(self, f)}")
+        if self.connectivity not in (4, 8):
+            raise ValueError(f"connectivity: must be 4 or 8, got {self.connectivity}")
+
+
+@dataclass(frozen=True)
+class SegTrainConfig:
+    """Training of the segmentation teacher, then the student distilled from it.
+
+    Losses (FasterSeg): OHEM cross-entropy on the main head, keeping pixels whose true-class
+    probability is at most ``ohem_thresh`` and at least ``B*H*W / ohem_min_kept_div`` of
+    them, plus ``aux_weight`` times the same on the auxiliary heads; the student adds
+    ``kd_weight`` times the KL divergence to the teacher's outputs softened by
+    ``kd_temperature`` (scaled by ``T^2``).
+    """
+
+    student: SegModelConfig = field(default_factory=SegModelConfig)
+    teacher: SegModelConfig = field(default_factory=SegModelConfig.teacher)
+    teacher_steps: int = 2400
+    student_steps: int = 3000
+    batch_size: int = 8
+    crop_width: int = 256  # training crops (full input height, random horizontal offset)
+    lr: float = 2e-3  # AdamW, warm-up then cosine decay
+    weight_decay: float = 1e-4
+    warmup_steps: int = 100
+    ohem_thresh: float = 0.7
+    ohem_min_kept_div: int = 16
+    aux_weight: float = 0.2
+    kd_weight: float = 1.0
+    kd_temperature: float = 2.0
+    hflip: bool = True
+    colour_jitter: float = 0.2  # brightness/contrast/per-channel gain spread
+    seed: int = 0
+    threads: int = 2  # torch CPU threads
+    checkpoint_every: int = 200  # steps between resumable checkpoints
+    val_every: int = 600  # steps between validation passes
+
+    def __post_init__(self) -> None:
+        for f in ("teacher_steps", "student_steps"):
+            if getattr(self, f) < 0:
+                raise ValueError(f"{f}: must be >= 0, got {getattr(self, f)}")
+        for f in ("batch_size", "crop_width", "threads", "checkpoint_every", "val_every"):
+            if getattr(self, f) < 1:
+                raise ValueError(f"{f}: must be >= 1, got {getattr(self, f)}")
+        if self.crop_width % 32:
+            raise ValueError(f"crop_width: must be a multiple of 32, got {self.crop_width}")
+        _positive("lr", self.lr)
+        for f in ("weight_decay", "aux_weight", "kd_weight", "colour_jitter"):
+            _nonneg(f, getattr(self, f))
+        if self.warmup_steps < 0:
+            raise ValueError(f"warmup_steps: must be >= 0, got {self.warmup_steps}")
+        if not 0.0 < self.ohem_thresh <= 1.0:
+            raise ValueError(f"ohem_thresh: must be in (0, 1], got {self.ohem_thresh}")
+        if self.ohem_min_kept_div < 1:
+            raise ValueError(f"ohem_min_kept_div: must be >= 1, got {self.ohem_min_kept_div}")
+        _positive("kd_temperature", self.kd_temperature)
+        if self.seed < 0:
+            raise ValueError(f"seed: must be >= 0, got {self.seed}")
+        if self.student.classes != self.teacher.classes:
+            raise ValueError(
+                f"teacher.classes: must equal the student's {self.student.classes}, "
+                f"got {self.teacher.classes}"
+            )
 
 
 _NUMERIC = (int, float)

@@ -25,12 +25,14 @@ __all__ = [
     "CameraIntrinsics",
     "Label",
     "LaserScan",
+    "ObstacleInstance",
     "Odometry",
     "OccupancyGrid",
     "Path",
     "PointCloud",
     "Pose2D",
     "Roadmap",
+    "Segmentation",
     "StereoFrame",
     "wrap_angle",
 ]
@@ -420,3 +422,37 @@ class Roadmap:
     weights: np.ndarray
     clearance: np.ndarray
     edge_points: tuple[np.ndarray, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class Segmentation:
+    """A semantic segmentation of one camera image.
+
+    labels : (H, W) ndarray of uint8, :class:`Label` values (the arg-max class)
+    probs : (H, W, C) ndarray of float32, per-class probabilities, channels in ``classes``
+        order, summing to 1 over the last axis
+    classes : class names in channel order (``("road", "wall", "obstacle")``)
+    label_values : the :class:`Label` value of each channel
+    """
+
+    labels: np.ndarray
+    probs: np.ndarray
+    classes: tuple[str, ...]
+    label_values: tuple[int, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleInstance:
+    """One obstacle found in a camera image: a connected component of obstacle pixels after
+    morphological filtering (the paper's Fig. 3d-e and Step 1).
+
+    mask : (H, W) ndarray of bool, the component's pixels
+    bbox : ``(row0, col0, row1, col1)`` half-open pixel bounds of ``mask``
+    area_px : number of pixels in ``mask``
+    score : mean obstacle probability over ``mask`` (1.0 when none was given)
+    """
+
+    mask: np.ndarray
+    bbox: tuple[int, int, int, int]
+    area_px: int
+    score: float = 1.0

@@ -19,10 +19,13 @@ __all__ = ["BENCHES", "EVALS", "register"]
 BENCHES: dict[str, str] = {
     "sensors": "hetnav.bench.sensors",
     "planning": "hetnav.bench.planning",
+    "perception": "hetnav.bench.perception",
 }
 
 #: ``hetnav eval NAME`` -> module
-EVALS: dict[str, str] = {}
+EVALS: dict[str, str] = {
+    "seg": "hetnav.perception.evaluate_seg",
+}
 
 
 def _group(sub, name: str, help_: str, modules: dict[str, str], default_out: str) -> None:

@@ -1,0 +1,159 @@
+"""Building, saving and loading the segmentation nets; their size in parameters and MACs.
+
+A weights file is a ``torch.save`` of plain containers and tensors only, so it loads with
+``torch.load(..., weights_only=True)``::
+
+    format, version     "hetnav-seg-model", 1
+    arch                "FasterSegNet"
+    model_config        SegModelConfig as a dict (classes, stem, widths, depths, head)
+    classes             class names, in output-channel order
+    label_values        the hetnav.types.Label value of each class
+    input_size          [width, height] the net was trained for (512x256)
+    normalisation       {"mean": [r, g, b], "std": [r, g, b]} on RGB scaled to [0, 1]
+    train_config        SegTrainConfig as a dict (every training option)
+    data_manifest_sha256, data_config   the data set it was trained on
+    stage, steps, train_time_s, val_metrics
+    state_dict          the weights
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from hetnav.config import SegModelConfig
+from hetnav.errors import ModelError
+from hetnav.perception.nets.fasterseg import FasterSegNet
+from hetnav.types import Label
+
+__all__ = [
+    "FORMAT",
+    "MEAN",
+    "STD",
+    "build_model",
+    "count_macs",
+    "count_params",
+    "label_values",
+    "load_checkpoint",
+    "model_from_checkpoint",
+    "save_checkpoint",
+]
+
+FORMAT = "hetnav-seg-model"
+FORMAT_VERSION = 1
+#: input normalisation of RGB in [0, 1], recorded in every checkpoint
+MEAN = (0.5, 0.5, 0.5)
+STD = (0.25, 0.25, 0.25)
+
+
+def label_values(classes: tuple[str, ...]) -> list[int]:
+    """The :class:`~hetnav.types.Label` value of each class name (``"road"`` -> 0)."""
+    out = []
+    for name in classes:
+        try:
+            lab = Label[name.upper()]
+        except KeyError:
+            known = ", ".join(x.name.lower() for x in Label if x != Label.VOID)
+            raise ModelError(f"unknown class {name!r} (the simulator labels {known})") from None
+        if lab == Label.VOID:
+            raise ModelError("class 'void' is the ignore label, not a class")
+        out.append(int(lab))
+    return out
+
+
+def build_model(cfg: SegModelConfig) -> FasterSegNet:
+    """A freshly initialised :class:`FasterSegNet` of ``cfg``."""
+    return FasterSegNet(
+        len(cfg.classes), stem=cfg.stem, widths=cfg.widths, depths=cfg.depths, head=cfg.head
+    )
+
+
+def count_params(model: nn.Module) -> int:
+    return int(sum(p.numel() for p in model.parameters()))
+
+
+def count_macs(model: nn.Module, width: int, height: int) -> int:
+    """Multiply-adds of one inference forward pass at ``width x height`` (convolutions, which
+    are all but a fraction of a percent; batch norm and interpolation are not counted)."""
+    total = 0
+
+    def hook(mod: nn.Conv2d, _inp: Any, out: torch.Tensor) -> None:
+        nonlocal total
+        k = mod.kernel_size[0] * mod.kernel_size[1] * mod.in_channels // mod.groups
+        total += int(out.numel()) * k
+
+    was_training = model.training
+    model.eval()
+    handles = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, nn.Conv2d)]
+    try:
+        with torch.inference_mode():
+            model(torch.zeros(1, 3, height, width))
+    finally:
+        for h in handles:
+            h.remove()
+        model.train(was_training)
+    return total
+
+
+def save_checkpoint(path: str | Path, model: nn.Module, cfg: SegModelConfig, **meta: Any) -> str:
+    """Write ``model``'s weights with their metadata to ``path`` (atomically); returns the
+    file's SHA-256."""
+    p = Path(path)
+    blob = {
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "arch": "FasterSegNet",
+        "model_config": dataclasses.asdict(cfg),
+        "classes": list(cfg.classes),
+        "label_values": label_values(cfg.classes),
+        "normalisation": {"mean": list(MEAN), "std": list(STD)},
+        **meta,
+        "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
+    }
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(f".{p.name}.tmp")
+    torch.save(blob, tmp)
+    tmp.replace(p)
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read a weights file with ``weights_only=True``; :class:`ModelError` names a missing,
+    unreadable or foreign file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ModelError(f"{p}: model weights not found")
+    try:
+        blob = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for a damaged file
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"{p}: corrupt or unreadable weights file ({reason[:120]})") from None
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise ModelError(f"{p}: not a {FORMAT} weights file")
+    if blob.get("version") != FORMAT_VERSION:
+        raise ModelError(f"{p}: weights format version {blob.get('version')}, expected 1")
+    for key in ("model_config", "state_dict", "input_size", "normalisation"):
+        if key not in blob:
+            raise ModelError(f"{p}: weights file lacks {key!r}")
+    return blob
+
+
+def model_from_checkpoint(blob: dict[str, Any], source: str = "weights") -> FasterSegNet:
+    """The network of a loaded checkpoint, in eval mode; :class:`ModelError` when the weights
+    do not fit the recorded architecture."""
+    try:
+        cfg = SegModelConfig(**blob["model_config"])
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{source}: bad model_config: {exc}") from None
+    model = build_model(cfg)
+    try:
+        model.load_state_dict(blob["state_dict"])
+    except (RuntimeError, KeyError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0][:160]
+        raise ModelError(f"{source}: weights do not fit the network ({first})") from None
+    return model.eval()
