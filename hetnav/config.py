@@ -290,6 +290,7 @@ class SegModelConfig:
     widths: tuple[int, int, int] = (48, 96, 128)  # branches at strides 8, 16, 32
     depths: tuple[int, int, int] = (1, 2, 2)  # residual blocks per branch
     head: int = 48  # channels of the stride-8 fusion head
+    refine: int = 16  # channels of the stride-4 refinement (0: FasterSeg's stride-8 head only)
 
     def __post_init__(self) -> None:
         c = self.classes
@@ -305,11 +306,13 @@ class SegModelConfig:
             _int_tuple(self, f, 3)
         if self.head < 1:
             raise ValueError(f"head: must be >= 1, got {self.head}")
+        if self.refine < 0:
+            raise ValueError(f"refine: must be >= 0, got {self.refine}")
 
     @classmethod
     def teacher(cls) -> SegModelConfig:
         """The teacher: about 2.7x the student's parameters and multiply-adds."""
-        return cls(stem=(32, 48, 64), widths=(64, 128, 192), depths=(2, 3, 3), head=64)
+        return cls(stem=(32, 48, 64), widths=(64, 128, 192), depths=(2, 3, 3), head=64, refine=32)
 
 
 @dataclass(frozen=True)
@@ -345,7 +348,7 @@ class SegTrainConfig:
 
     student: SegModelConfig = field(default_factory=SegModelConfig)
     teacher: SegModelConfig = field(default_factory=SegModelConfig.teacher)
-    teacher_steps: int = 2400
+    teacher_steps: int = 2000
     student_steps: int = 3000
     batch_size: int = 8
     crop_width: int = 256  # training crops (full input height, random horizontal offset)
@@ -359,8 +362,9 @@ class SegTrainConfig:
     kd_temperature: float = 2.0
     hflip: bool = True
     colour_jitter: float = 0.2  # brightness/contrast/per-channel gain spread
+    bf16: bool = True  # autocast to bfloat16 where the CPU has native support (AMX/AVX-512)
     seed: int = 0
-    threads: int = 2  # torch CPU threads
+    threads: int = 1  # torch CPU threads; 1 is fastest when other jobs share the 2 cores
     checkpoint_every: int = 200  # steps between resumable checkpoints
     val_every: int = 600  # steps between validation passes
 

@@ -211,7 +211,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", metavar="FILE", help="weights (default: the shipped student)")
     p.add_argument("--limit", type=int, help="evaluate the first N images of each split only")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument(
+        "--figure",
+        metavar="PNG",
+        help="draw image, ground truth, prediction and errors of a few test and ood images "
+        "(the paper's Fig. 6)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def draw_examples(segmenter: Any, rgb: np.ndarray, labels: np.ndarray, path: str | Path) -> Path:
+    """Write a grid of rows ``image | ground truth | prediction | errors`` (errors yellow,
+    void black) for images ``rgb (N, H, W, 3)`` with truth ``labels (N, H, W)``."""
+    import cv2
+
+    from hetnav.errors import UsageError
+    from hetnav.report.worldplot import colour_labels
+
+    rows = []
+    for i in range(len(rgb)):
+        pred, _ = segmenter.predict_batch(rgb[i : i + 1])
+        wrong = (pred[0] != labels[i]) & (labels[i] != int(Label.VOID))
+        err = colour_labels(pred[0])
+        err[labels[i] == int(Label.VOID)] = 0
+        err[wrong] = (255, 230, 0)
+        rows.append(
+            np.concatenate([rgb[i], colour_labels(labels[i]), colour_labels(pred[0]), err], 1)
+        )
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), np.concatenate(rows, 0)[:, :, ::-1]):
+        raise UsageError(f"{out}: cannot write the figure")
+    return out
 
 
 def run(args: argparse.Namespace):
@@ -226,6 +257,8 @@ def run(args: argparse.Namespace):
         raise UsageError(f"--limit must be >= 1, got {args.limit}")
     if args.threads < 1:
         raise UsageError(f"--threads must be >= 1, got {args.threads}")
+    if args.figure and Path(args.figure).suffix.lower() != ".png":
+        raise UsageError(f"--figure {args.figure}: must end in .png")
     torch.set_num_threads(args.threads)
     seg = Segmenter.load(args.weights)
     data = Path(args.data)
@@ -243,8 +276,11 @@ def run(args: argparse.Namespace):
             progress=not args.no_progress,
         )
     res = BenchResult("seg")
+    examples: list[tuple[np.ndarray, np.ndarray]] = []
     for split, prefix in (("test", ""), ("ood", "ood_")):
         s = load_split(data, split, limit=args.limit, progress=not args.no_progress)
+        pick = np.linspace(0, len(s) - 1, min(4, len(s))).astype(int)
+        examples.append((s.rgb[pick], s.labels[pick]))
         sc = evaluate(
             seg,
             s.rgb,
@@ -302,4 +338,10 @@ def run(args: argparse.Namespace):
     res.notes.append(
         f"weights: {seg.source}; paper Table 2 AP: wall 95.2, road 95.9, obstacle 89.4 %"
     )
+    if args.figure:
+        rgb = np.concatenate([e[0] for e in examples])
+        lab = np.concatenate([e[1] for e in examples])
+        res.notes.append(
+            f"figure (test rows, then ood rows): {draw_examples(seg, rgb, lab, args.figure)}"
+        )
     return res

@@ -34,15 +34,14 @@ def ohem_keep_mask(
     -------
     keep : (B, H, W) tensor of bool, a subset of ``valid``
     """
-    probs = p_true[valid]
-    n = probs.numel()
-    if n == 0:
-        return valid.clone()
-    k = min(int(min_kept), n)
     limit = float(thresh)
-    if k > 0:
-        kth = float(torch.kthvalue(probs, k).values)
-        limit = max(limit, kth)
+    n_valid = int(valid.sum())
+    k = min(int(min_kept), n_valid)
+    if k > 0 and int((valid & (p_true <= limit)).sum()) < k:
+        # too few hard pixels: raise the threshold to the k-th smallest valid probability
+        # (void pixels are pushed above every probability, so they never rank)
+        ranked = torch.where(valid, p_true, torch.full_like(p_true, 2.0)).reshape(-1)
+        limit = max(limit, float(torch.kthvalue(ranked, k).values))
     return valid & (p_true <= limit)
 
 
@@ -63,9 +62,10 @@ def ohem_cross_entropy(
     valid = target != ignore_index
     with torch.no_grad():
         keep = ohem_keep_mask(torch.exp(-ce), valid, thresh, min_kept)
-    if not bool(keep.any()):
+    n = keep.sum()
+    if int(n) == 0:
         return logits.sum() * 0.0
-    return ce[keep].mean()
+    return (ce * keep).sum() / n
 
 
 def distillation_kl(

@@ -69,7 +69,12 @@ def label_values(classes: tuple[str, ...]) -> list[int]:
 def build_model(cfg: SegModelConfig) -> FasterSegNet:
     """A freshly initialised :class:`FasterSegNet` of ``cfg``."""
     return FasterSegNet(
-        len(cfg.classes), stem=cfg.stem, widths=cfg.widths, depths=cfg.depths, head=cfg.head
+        len(cfg.classes),
+        stem=cfg.stem,
+        widths=cfg.widths,
+        depths=cfg.depths,
+        head=cfg.head,
+        refine=cfg.refine,
     )
 
 

@@ -46,6 +46,8 @@ class Segmenter:
     """
 
     def __init__(self, checkpoint: dict[str, Any], source: str = "weights", *, fuse: bool = True):
+        import torch
+
         from hetnav.perception.model_io import model_from_checkpoint
         from hetnav.perception.nets import fuse_batchnorm
 
@@ -56,11 +58,12 @@ class Segmenter:
         )
         self.input_size: tuple[int, int] = tuple(int(v) for v in checkpoint["input_size"])  # type: ignore[assignment]
         norm = checkpoint["normalisation"]
-        self._mean = np.asarray(norm["mean"], np.float32) * 255.0
-        self._inv_std = 1.0 / (np.asarray(norm["std"], np.float32) * 255.0)
+        self._mean_t = torch.tensor(norm["mean"], dtype=torch.float32) * 255.0
+        self._inv_std_t = 1.0 / (torch.tensor(norm["std"], dtype=torch.float32) * 255.0)
         self.model = model_from_checkpoint(checkpoint, source)
         if fuse:
             fuse_batchnorm(self.model)
+        self.model.to(memory_format=torch.channels_last)
         self._lut = np.asarray(self.label_values, dtype=np.uint8)
         self.source = source
 
@@ -74,33 +77,40 @@ class Segmenter:
         return cls(load_checkpoint(p), str(p), fuse=fuse)
 
     # -- inference ----------------------------------------------------------------------------
-    def logits(self, rgb: np.ndarray) -> np.ndarray:
-        """Raw class scores ``(N, C, H, W) float32`` of images ``rgb (N, H, W, 3) uint8``."""
+    def _logits(self, rgb: np.ndarray):
+        """Class scores as a ``(N, H, W, C)`` float32 torch view (channels-last memory)."""
         import torch
+        import torch.nn.functional as F
 
         x = _check_batch(rgb)
-        n, h, w, _ = x.shape
+        _, h, w, _ = x.shape
         ph, pw = -h % _STRIDE, -w % _STRIDE
-        t = (x.astype(np.float32) - self._mean) * self._inv_std
-        t = np.ascontiguousarray(t.transpose(0, 3, 1, 2))
+        t = (torch.from_numpy(x).to(torch.float32) - self._mean_t) * self._inv_std_t
+        t = t.permute(0, 3, 1, 2)  # NCHW shape on channels-last memory, no copy
+        if ph or pw:
+            t = F.pad(t, (0, pw, 0, ph), mode="replicate")
+        t = t.contiguous(memory_format=torch.channels_last)
+        out = self.model(t)["main"][:, :, :h, :w]
+        return out.permute(0, 2, 3, 1)
+
+    def logits(self, rgb: np.ndarray) -> np.ndarray:
+        """Raw class scores ``(N, H, W, C) float32`` of images ``rgb (N, H, W, 3) uint8``."""
+        import torch
+
         with torch.inference_mode():
-            xt = torch.from_numpy(t)
-            if ph or pw:
-                xt = torch.nn.functional.pad(xt, (0, pw, 0, ph), mode="replicate")
-            out = self.model(xt)["main"][:, :, :h, :w]
-            return out.contiguous().numpy()
+            return np.ascontiguousarray(self._logits(rgb).numpy())
 
     def predict_batch(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Labels ``(N, H, W) uint8`` and probabilities ``(N, H, W, C) float32`` of
         ``rgb (N, H, W, 3) uint8``."""
         import torch
 
-        logits = self.logits(rgb)
         with torch.inference_mode():
-            lt = torch.from_numpy(logits)
-            probs = torch.softmax(lt, dim=1).permute(0, 2, 3, 1).contiguous().numpy()
-            idx = lt.argmax(dim=1).numpy()
-        return self._lut[idx], probs
+            z = self._logits(rgb).contiguous()
+            top, idx = torch.max(z, dim=-1, keepdim=True)
+            e = torch.exp(z - top)
+            probs = (e / e.sum(dim=-1, keepdim=True)).numpy()
+            return self._lut[idx[..., 0].numpy()], probs
 
     def __call__(self, rgb: np.ndarray) -> Segmentation:
         """Segment one image ``rgb (H, W, 3) uint8`` (any size; multiples of 32 are fastest,

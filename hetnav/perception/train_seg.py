@@ -186,6 +186,16 @@ def seg_loss(
     return total, parts
 
 
+def bf16_supported() -> bool:
+    """Whether this CPU runs bfloat16 convolutions natively (oneDNN with AVX-512 BF16/AMX)."""
+    try:
+        return bool(torch.backends.mkldnn.is_available()) and bool(
+            torch.ops.mkldnn._is_mkldnn_bf16_supported()
+        )
+    except (AttributeError, RuntimeError):  # pragma: no cover - older or unusual builds
+        return False
+
+
 def _lr_factor(step: int, cfg: SegTrainConfig, steps: int) -> float:
     if step < cfg.warmup_steps:
         return 0.1 + 0.9 * step / max(cfg.warmup_steps, 1)
@@ -228,12 +238,14 @@ class StageSummary:
     val: dict[str, float] = field(default_factory=dict)
     weights: str = ""
     load_avg: tuple[float, float] = (0.0, 0.0)
+    bf16: bool = False
 
     def line(self) -> str:
         v = self.val
         return (
             f"{self.stage}: {self.params / 1e6:.2f} M params, {self.macs_512x256 / 1e9:.2f} G MACs "
-            f"at 512x256, {self.steps} steps in {self.time_s / 60:.1f} min (load average "
+            f"at 512x256, {self.steps} steps in {self.time_s / 60:.1f} min "
+            f"({'bf16' if self.bf16 else 'fp32'}, load average "
             f"{self.load_avg[0]:.1f} -> {self.load_avg[1]:.1f}), final loss {self.final_loss:.4f}; "
             f"val precision road/wall/obstacle "
             f"{100 * v.get('val_precision_road', float('nan')):.2f}/"
@@ -307,8 +319,11 @@ def train_stage(
     elif last.exists() and not resume:
         raise UsageError(f"{last}: a checkpoint is already there; pass --resume or another --out")
     model.train()
+    model.to(memory_format=torch.channels_last)
     if teacher is not None:
         teacher.eval()
+        teacher.to(memory_format=torch.channels_last)
+    bf16 = cfg.bf16 and bf16_supported()
     batches = _Batches(data, cfg, stage)
     load0 = os.getloadavg()[0]
     bar = tqdm(total=steps, initial=step, desc=f"train {stage}", unit="step", disable=not progress)
@@ -332,11 +347,14 @@ def train_stage(
         for g in opt.param_groups:
             g["lr"] = cfg.lr * _lr_factor(step, cfg, steps)
         x, y = batches.batch(step)
+        x = x.contiguous(memory_format=torch.channels_last)
         t_logits = None
-        if teacher is not None:
-            with torch.no_grad():
-                t_logits = teacher(x)["main"]
-        loss, parts = seg_loss(model(x), y, cfg, t_logits)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            if teacher is not None:
+                with torch.no_grad():
+                    t_logits = teacher(x)["main"].float()
+            out_s = {k: v.float() for k, v in model(x).items()}
+        loss, parts = seg_loss(out_s, y, cfg, t_logits)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -370,6 +388,7 @@ def train_stage(
         val=val,
         weights=str(out / f"{stage}.pt"),
         load_avg=(load0, os.getloadavg()[0]),
+        bf16=bf16,
     )
     save_checkpoint(
         out / f"{stage}.pt",
@@ -385,6 +404,7 @@ def train_stage(
         val_metrics=val,
         params=summary.params,
         macs_512x256=summary.macs_512x256,
+        bf16_autocast=bf16,
         **(extra_meta or {}),
     )
     return summary

@@ -78,6 +78,10 @@ class FasterSegNet(nn.Module):
     widths : channels of the stride-8, -16 and -32 branches
     depths : residual blocks in each branch
     head : channels of the fusion head
+    refine : channels of an optional stride-4 refinement (0: none, FasterSeg's own head):
+        the head's features, upsampled to stride 4 and joined with the stem's stride-4
+        features, go through one more 3x3 convolution before the classifier, which sharpens
+        boundaries for a few percent more multiply-adds
     """
 
     def __init__(
@@ -87,6 +91,7 @@ class FasterSegNet(nn.Module):
         widths: Sequence[int] = (32, 64, 96),
         depths: Sequence[int] = (1, 2, 2),
         head: int = 32,
+        refine: int = 0,
     ) -> None:
         super().__init__()
         s1, s2, s3 = stem
@@ -105,20 +110,30 @@ class FasterSegNet(nn.Module):
         self.fuse16 = ConvBNReLU(w16, w16)
         self.lat16 = ConvBNReLU(w16, w8, 1)
         self.head = _Head(2 * w8, head, n_classes)
+        self.refine = refine
+        if refine:
+            self.head.cls = nn.Identity()  # the classifier moves to stride 4
+            self.skip4 = ConvBNReLU(s2, refine, 1)
+            self.lat8 = ConvBNReLU(head, refine, 1)
+            self.head4 = _Head(2 * refine, refine, n_classes)
         self.aux16 = _Head(w16, max(w16 // 2, n_classes), n_classes)
         self.aux32 = _Head(w32, max(w32 // 2, n_classes), n_classes)
 
     def forward(self, x: torch.Tensor) -> SegOutput:
         """``x (B, 3, H, W)`` normalised image, ``H`` and ``W`` multiples of 32."""
         size = x.shape[-2:]
-        f8 = self.branch8(self.stem(x))
+        f4 = self.stem[1](self.stem[0](x))
+        f8 = self.branch8(self.stem[2](f4))
         f16 = self.branch16(f8)
         f32 = self.branch32(f16)
         up32 = F.interpolate(self.lat32(f32), size=f16.shape[-2:], mode="bilinear")
         g16 = self.fuse16(f16 + up32)
         up16 = F.interpolate(self.lat16(g16), size=f8.shape[-2:], mode="bilinear")
-        logits8 = self.head(torch.cat([f8, up16], dim=1))
-        out = SegOutput(main=F.interpolate(logits8, size=size, mode="bilinear"))
+        logits = self.head(torch.cat([f8, up16], dim=1))
+        if self.refine:
+            up8 = F.interpolate(self.lat8(logits), size=f4.shape[-2:], mode="bilinear")
+            logits = self.head4(torch.cat([self.skip4(f4), up8], dim=1))
+        out = SegOutput(main=F.interpolate(logits, size=size, mode="bilinear"))
         if self.training:
             out["aux16"] = F.interpolate(self.aux16(g16), size=size, mode="bilinear")
             out["aux32"] = F.interpolate(self.aux32(f32), size=size, mode="bilinear")

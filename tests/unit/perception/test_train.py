@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from hetnav.config import SegModelConfig, SegTrainConfig
 from hetnav.errors import UsageError
@@ -50,16 +51,18 @@ def _cfg(**kw) -> SegTrainConfig:
 
 
 def _fixed_loss(model, data, cfg) -> float:
+    """Mean cross-entropy over all labelled pixels of a fixed batch (the OHEM loss itself
+    only sees the hardest pixels, so it falls slowly by design)."""
     x, y = _Batches(data, cfg, "teacher").batch(0)
-    model.train()
+    model.eval()
     with torch.no_grad():
-        return float(seg_loss(model(x), y, cfg)[0])
+        return float(F.cross_entropy(model(x)["main"], y, ignore_index=255))
 
 
 def test_a_few_steps_lower_the_loss(tmp_path):
     torch.set_num_threads(1)
     data = _data()
-    cfg = _cfg(teacher_steps=40)
+    cfg = _cfg(teacher_steps=60)
     from hetnav.perception.model_io import build_model
 
     torch.manual_seed(cfg.seed * 1000 + 1)
@@ -67,11 +70,11 @@ def test_a_few_steps_lower_the_loss(tmp_path):
     summary = train_stage("teacher", TINY, data, cfg, tmp_path, progress=False)
     blob = load_checkpoint(tmp_path / "teacher.pt")
     after = _fixed_loss(model_from_checkpoint(blob), data, cfg)
-    assert after < 0.6 * before
-    assert summary.steps == 40 and (tmp_path / "teacher_log.csv").is_file()
+    assert after < 0.5 * before
+    assert summary.steps == 60 and (tmp_path / "teacher_log.csv").is_file()
     assert blob["input_size"] == [64, 64] and blob["data_manifest_sha256"] == "x"
     assert blob["classes"] == ["road", "wall", "obstacle"]
-    assert blob["train_config"]["teacher_steps"] == 40
+    assert blob["train_config"]["teacher_steps"] == 60
 
 
 def test_resumed_training_equals_an_uninterrupted_run(tmp_path, monkeypatch):
