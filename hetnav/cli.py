@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "hetnav.bench.cli",
     "hetnav.planning.cli",
     "hetnav.mapping.cli",
+    "hetnav.perception.cli",
 )
 
 EXIT_USAGE = 2

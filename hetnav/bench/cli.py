@@ -22,6 +22,7 @@ BENCHES: dict[str, str] = {
     "planning": "hetnav.bench.planning",
     "mapping": "hetnav.bench.mapping",
     "localization": "hetnav.bench.localization",
+    "perception": "hetnav.bench.perception",
 }
 
 #: ``hetnav eval NAME`` -> module
@@ -29,6 +30,7 @@ EVALS: dict[str, str] = {
     "fusion": "hetnav.fusion.evaluate",
     "mapping": "hetnav.mapping.evaluate_sim",
     "localization": "hetnav.localization.evaluate",
+    "seg": "hetnav.perception.evaluate_seg",
 }
 
 

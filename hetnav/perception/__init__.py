@@ -1,1 +1,2 @@
-"""Perception: segmentation, monocular depth, point clouds (numpy in, numpy out)."""
+"""Perception: semantic segmentation (the paper's Step 1, with its data sets and training),
+monocular depth, point clouds (numpy in, numpy out)."""
