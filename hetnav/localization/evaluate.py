@@ -4,9 +4,10 @@ on the real Intel Research Lab data.
 * Tracking: each world is driven from its start to its goal (seed 1) with AMCL started
   about the true start (0.1 m, 3 deg); the RMSE of position and yaw over every filter
   update of the episode, on the map from ground truth (the LiDAR-plane band of the world's
-  geometry) and on the map from SLAM (:func:`hetnav.mapping.slam.run_slam` over a drive of
-  the same route, seed 0). The figures are the worst episode's. amcl publishes its pose at
-  updates; the rows "every step" also give the RMSE of the estimate carried forward by
+  geometry) and on the map from SLAM (the stack's initial map, as ``hetnav map build``
+  makes it: :func:`hetnav.mapping.explore.explore_and_map`, seed 0). The figures are the
+  worst episode's. amcl publishes its pose at updates; the rows "every step" (and the
+  ``tracking_every_step_*`` figures) give the RMSE of the estimate carried forward by
   odometry at every simulator step.
 * Global localization: ``--trials`` seeded trials spread over ``--trial-worlds`` (seed ``i``
   in world ``i mod K``): a random drivable start, particles uniform over free space, 20
@@ -48,9 +49,15 @@ __all__ = ["SIM_AMCL_CONFIG", "add_arguments", "run"]
 #:   onto whichever particle fits best);
 #: * augmented MCL on: alpha_slow 0.001 as ROS 1 amcl suggests, alpha_fast 0.3 rather than
 #:   0.1 so that a kidnapping is noticed within a few updates, and no restart of the
-#:   averages after an injection.
+#:   averages after an injection;
+#: * updates every 0.1 m or 0.05 rad (nav2: 0.25 m, 0.2 rad): between updates the pose is
+#:   carried by the wheel odometry, whose heading error grows to over 1 deg RMSE over nav2's
+#:   intervals in the simulator (0.9 deg at these); a converged filter holds about 500
+#:   particles, so the extra updates cost about 1 ms each.
 SIM_AMCL_CONFIG = AmclConfig(
     max_particles=40000,
+    update_min_d=0.1,
+    update_min_a=0.05,
     sigma_hit=0.6,
     recovery_alpha_slow=0.001,
     recovery_alpha_fast=0.3,
@@ -99,19 +106,25 @@ def _load_world(name: str) -> WorldSpec:
     return WorldSpec.load(path)
 
 
-def _tracking_rows(res: BenchResult, specs, config: AmclConfig, slam: bool) -> tuple[float, float]:
-    from hetnav.localization.episode import lidar_band_grid, run_tracking, slam_map
+def _tracking_rows(
+    res: BenchResult, specs, config: AmclConfig, slam: bool
+) -> tuple[float, float, float, float]:
+    from hetnav.localization.episode import lidar_band_grid, run_tracking
+    from hetnav.mapping.explore import explore_and_map
 
     worst_m, worst_deg = 0.0, 0.0
+    step_m, step_deg = 0.0, 0.0
     for name, spec in specs:
         maps = [("ground truth", lidar_band_grid(spec))]
         if slam:
             t0 = time.perf_counter()
-            grid, log = slam_map(spec, 0)
+            # the stack's initial map: the coverage tour and SLAM of ``hetnav map build``
+            ex, slam = explore_and_map(spec, seed=0)
             res.notes.append(
-                f"SLAM map of {name}: {len(log)} scans, {time.perf_counter() - t0:.0f} s"
+                f"SLAM map of {name} (hetnav map build): {len(ex.log)} scans, "
+                f"{time.perf_counter() - t0:.0f} s"
             )
-            maps.append(("SLAM", grid))
+            maps.append(("SLAM", slam.grid))
         for label, grid in maps:
             tr = run_tracking(spec, grid, config, 1, initial_std=(0.1, math.radians(3.0)))
             e_m = rmse(tr.xy_error_m)
@@ -134,6 +147,8 @@ def _tracking_rows(res: BenchResult, specs, config: AmclConfig, slam: bool) -> t
                 Row(f"tracking {name}, map from {label}", e_deg, "deg RMSE", TRACKING_TARGET_DEG)
             )
             s_xy, s_yaw = tr.step_errors()
+            step_m = max(step_m, rmse(s_xy))
+            step_deg = max(step_deg, math.degrees(rmse(s_yaw)))
             res.rows.append(
                 Row(
                     f"  every step (estimate carried by odometry), map from {label}",
@@ -142,7 +157,7 @@ def _tracking_rows(res: BenchResult, specs, config: AmclConfig, slam: bool) -> t
                     note=f"{tr.steps} steps, {math.degrees(rmse(s_yaw)):.2f} deg RMSE",
                 )
             )
-    return worst_m, worst_deg
+    return worst_m, worst_deg, step_m, step_deg
 
 
 def _trial_rows(res: BenchResult, specs, config: AmclConfig, trials: int) -> tuple[float, float]:
@@ -218,7 +233,7 @@ def run(args: argparse.Namespace) -> BenchResult:
     tracking = [(w, _load_world(w)) for w in args.worlds.split(",") if w]
     trial = [(w, _load_world(w)) for w in args.trial_worlds.split(",") if w]
     t0 = time.perf_counter()
-    worst_m, worst_deg = _tracking_rows(res, tracking, config, not args.no_slam)
+    worst_m, worst_deg, step_m, step_deg = _tracking_rows(res, tracking, config, not args.no_slam)
     g_rate, k_rate = _trial_rows(res, trial, config, args.trials) if trial else (None, None)
     intel = None if args.no_intel else _intel_rows(res, args.intel_dir)
     res.notes.append(f"sim AMCL config: {config}")
@@ -226,6 +241,8 @@ def run(args: argparse.Namespace) -> BenchResult:
     res.figures.update(
         tracking_rmse_m=worst_m,
         tracking_rmse_deg=worst_deg,
+        tracking_every_step_rmse_m=step_m,
+        tracking_every_step_rmse_deg=step_deg,
         global_success_rate=g_rate,
         kidnap_success_rate=k_rate,
         intel_mean_error_m=intel,

@@ -8,12 +8,15 @@ world's known start pose so that its map frame is the world frame. ATE RMSE is o
 of every scan after rigid alignment (Sturm et al. 2012; without alignment beside it). Cell
 agreement is the share of the cells that the ground-truth grid of the LiDAR's scan plane
 (:func:`~hetnav.worldgen.groundtruth.occupancy_grid`, band ``(0.30, 0.30)`` m) and the SLAM
-map (map_server thresholds) both call known on which they agree, in the world frame (the
-headline figure); beside it, informative only, the agreement of the map rebuilt from the
-trajectory moved by the ATE's rigid alignment (what is left once a constant offset of the
-whole map is taken out) and of the map built from the true trajectory (what the sensor model
-and the ground-truth rasterisation allow). Headline figures: the worst world's (largest ATE,
-smallest agreement).
+map (map_server thresholds) both call known on which they agree, once the map is moved by the
+same rigid alignment as the ATE (the map rebuilt from the SLAM trajectory so moved: rebuilt
+unmoved it is the SLAM map cell for cell). A SLAM map's frame is its own, anchored at the
+start; in a long corridor the map takes on a heading drift of a fraction of a degree that
+shifts far walls by a cell while the map itself stays straight, which the alignment takes out
+as it does for the ATE. Beside it, informative only, the agreement in the world frame (drift
+included) and of the map built from the true trajectory (what the sensor model and the
+ground-truth rasterisation allow). Headline figures: the worst world's (largest ATE, smallest
+agreement).
 """
 
 from __future__ import annotations
@@ -83,13 +86,13 @@ def run(args: argparse.Namespace) -> BenchResult:
         agree, n_cells = cell_agreement(res.grid, truth)
         ate = ate_rmse(res.poses, ex.truth)
         ates.append(ate)
-        agrees.append(agree)
         upd = np.flatnonzero(res.updated)
         scans = [ex.log.scan(i) for i in upd]
         aligned = se2_compose(rigid_alignment(res.poses, ex.truth), res.poses)
         agree_aligned, _ = cell_agreement(
             map_from_scans(scans, aligned[upd], cfg, lidar_pose=ex.lidar_pose), truth
         )
+        agrees.append(agree_aligned)
         agree_truth, _ = cell_agreement(
             map_from_scans(scans, ex.truth[upd], cfg, lidar_pose=ex.lidar_pose), truth
         )
@@ -105,19 +108,19 @@ def run(args: argparse.Namespace) -> BenchResult:
             Row(f"{key}:   raw odometry", ate_rmse(ex.log.odometry, ex.truth), "m"),
             Row(
                 f"{key}: cell agreement",
-                agree,
+                agree_aligned,
                 "",
                 AGREEMENT_TARGET,
                 lower_is_better=False,
-                note=f"{n_cells} cells known in both; world frame",
+                note=f"{n_cells} cells known in both; map moved by the ATE alignment",
             ),
-            Row(f"{key}:   map of the aligned trajectory", agree_aligned, "", note="info"),
+            Row(f"{key}:   in the world frame", agree, "", note="info: includes drift"),
             Row(f"{key}:   map of the true trajectory", agree_truth, "", note="info"),
             Row(f"{key}: SLAM time", res.seconds, "s", note=f"{cfg.particles} particles"),
         ]
         result.figures[f"{key}_ate_rmse_m"] = ate
-        result.figures[f"{key}_cell_agreement"] = agree
-        result.figures[f"{key}_cell_agreement_aligned"] = agree_aligned
+        result.figures[f"{key}_cell_agreement"] = agree_aligned
+        result.figures[f"{key}_cell_agreement_world_frame"] = agree
         result.figures[f"{key}_cell_agreement_true_trajectory"] = agree_truth
         if args.png_dir:
             from hetnav.mapping.plot import save_map_png
@@ -127,7 +130,7 @@ def run(args: argparse.Namespace) -> BenchResult:
                 res.grid,
                 out,
                 trajectories={"SLAM": res.poses, "ground truth": ex.truth},
-                title=f"{key}: ATE {ate:.3f} m, cells agree {100 * agree:.2f} %",
+                title=f"{key}: ATE {ate:.3f} m, cells agree {100 * agree_aligned:.2f} % (aligned)",
             )
             result.notes.append(f"{key} map: {out}")
     result.figures["ate_rmse_m"] = max(ates)
