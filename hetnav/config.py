@@ -23,7 +23,10 @@ from hetnav.types import CameraIntrinsics
 __all__ = [
     "AmclConfig",
     "CameraConfig",
+    "DepthDataConfig",
+    "DepthModelConfig",
     "DepthNoiseConfig",
+    "DepthTrainConfig",
     "FusionConfig",
     "InverseSensorModelConfig",
     "LidarConfig",
@@ -487,6 +490,127 @@ class SegTrainConfig:
                 f"teacher.classes: must equal the student's {self.student.classes}, "
                 f"got {self.teacher.classes}"
             )
+
+
+@dataclass(frozen=True)
+class DepthDataConfig:
+    """The stereo data set of the depth model (``hetnav data stereo``).
+
+    Rectified pairs are rendered by the robot's camera (``render_width x render_height``,
+    right camera ``baseline_m`` along the optical +x) and stored area-downsampled to the
+    network input ``input_width x input_height``; ground-truth depth and labels stay at the
+    render size, for evaluation only. The train split is composed like the paper's 3465 pairs:
+    ``n_corridor`` corridor scenes, ``n_people`` scenes with people, ``n_chairs`` scenes with
+    office chairs; val, test and ood draw the same three groups in the same proportions from
+    their own world seeds.
+    """
+
+    n_corridor: int = 1995  # the paper's 1995 campus (corridor) samples
+    n_people: int = 849  # ... 849 with people as obstacles
+    n_chairs: int = 621  # ... 621 with office chairs
+    n_val: int = 160  # fit of the disparity-to-depth conversion, validation
+    n_test: int = 200  # held-out test split, disjoint world seeds
+    n_ood: int = 120  # out-of-distribution split (unseen textures, colours, placements)
+    pairs_per_world: int = 10
+    render_width: int = 512
+    render_height: int = 256
+    input_width: int = 256
+    input_height: int = 128
+    baseline_m: float = 0.12  # the ZED camera's
+    max_added_obstacles: int = 3  # added in view of a corridor pair (people/chairs: 1 to 3)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for f in ("n_corridor", "n_people", "n_chairs", "n_val", "n_test", "n_ood"):
+            if getattr(self, f) < 0:
+                raise ValueError(f"{f}: must be >= 0, got {getattr(self, f)}")
+        if self.pairs_per_world < 1:
+            raise ValueError(f"pairs_per_world: must be >= 1, got {self.pairs_per_world}")
+        if self.render_width % self.input_width or self.render_height % self.input_height:
+            raise ValueError(
+                f"input_width/input_height: {self.input_width}x{self.input_height} must divide "
+                f"the render size {self.render_width}x{self.render_height}"
+            )
+        if (
+            self.render_width // self.input_width != self.render_height // self.input_height
+            or self.input_width % 32
+            or self.input_height % 32
+        ):
+            raise ValueError(
+                "input_width/input_height: must be multiples of 32 and one integer factor "
+                f"below the render size, got {self.input_width}x{self.input_height}"
+            )
+        _positive("baseline_m", self.baseline_m)
+        if self.max_added_obstacles < 0:
+            raise ValueError(f"max_added_obstacles: must be >= 0, got {self.max_added_obstacles}")
+        if self.seed < 0:
+            raise ValueError(f"seed: must be >= 0, got {self.seed}")
+
+    @property
+    def n_train(self) -> int:
+        return self.n_corridor + self.n_people + self.n_chairs
+
+
+@dataclass(frozen=True)
+class DepthModelConfig:
+    """A Monodepth-shaped encoder-decoder (:class:`hetnav.perception.nets.MonodepthNet`)."""
+
+    encoder: tuple[int, int, int, int, int] = (16, 24, 40, 64, 96)  # strides 2 .. 32
+    decoder: tuple[int, int, int, int, int] = (48, 32, 24, 12, 8)  # strides 16 .. 1
+    max_disparity: float = 0.3  # 0.3 * sigmoid, a fraction of the image width
+
+    def __post_init__(self) -> None:
+        _int_tuple(self, "encoder", 5)
+        _int_tuple(self, "decoder", 5)
+        if not 0.0 < self.max_disparity <= 1.0:
+            raise ValueError(f"max_disparity: must be in (0, 1], got {self.max_disparity}")
+
+
+@dataclass(frozen=True)
+class DepthTrainConfig:
+    """Self-supervised training of the depth model from stereo pairs (Godard et al. 2017).
+
+    Per scale ``s`` (0 = full resolution .. 3) and view: appearance matching
+    ``ssim_weight * (1 - SSIM) / 2 + (1 - ssim_weight) * L1`` with a 3x3 SSIM, edge-aware
+    disparity smoothness weighted ``smooth_weight / 2**s``, left-right disparity consistency
+    weighted ``lr_weight``. Ground-truth depth is never read.
+    """
+
+    model: DepthModelConfig = field(default_factory=DepthModelConfig)
+    steps: int = 3000
+    batch_size: int = 8
+    lr: float = 1e-3  # Adam, warm-up then cosine decay
+    weight_decay: float = 0.0
+    warmup_steps: int = 100
+    ssim_weight: float = 0.85
+    smooth_weight: float = 0.1
+    lr_weight: float = 1.0
+    scales: int = 4
+    colour_jitter: float = 0.2  # brightness/contrast/per-channel gain, the same on both views
+    hflip: bool = True  # swap and mirror the pair (Godard's flip augmentation)
+    bf16: bool = True  # autocast to bfloat16 where the CPU has native support (AMX/AVX-512)
+    seed: int = 0
+    threads: int = 2  # torch CPU threads
+    checkpoint_every: int = 100  # steps between resumable checkpoints
+    val_every: int = 500  # steps between validation passes (photometric loss, no depth)
+
+    def __post_init__(self) -> None:
+        if self.steps < 0:
+            raise ValueError(f"steps: must be >= 0, got {self.steps}")
+        for f in ("batch_size", "threads", "checkpoint_every", "val_every"):
+            if getattr(self, f) < 1:
+                raise ValueError(f"{f}: must be >= 1, got {getattr(self, f)}")
+        if not 1 <= self.scales <= 4:
+            raise ValueError(f"scales: must be in [1, 4], got {self.scales}")
+        _positive("lr", self.lr)
+        if not 0.0 <= self.ssim_weight <= 1.0:
+            raise ValueError(f"ssim_weight: must be in [0, 1], got {self.ssim_weight}")
+        for f in ("weight_decay", "smooth_weight", "lr_weight", "colour_jitter"):
+            _nonneg(f, getattr(self, f))
+        if self.warmup_steps < 0:
+            raise ValueError(f"warmup_steps: must be >= 0, got {self.warmup_steps}")
+        if self.seed < 0:
+            raise ValueError(f"seed: must be >= 0, got {self.seed}")
 
 
 _NUMERIC = (int, float)

@@ -20,6 +20,8 @@ __all__ = ["DATA_COMMANDS", "TRAIN_COMMANDS", "Command", "register"]
 
 DEFAULT_SEG_DATA = Path(".cache") / "seg-data"
 DEFAULT_SEG_RUN = Path(".cache") / "seg-run"
+DEFAULT_STEREO_DATA = Path(".cache") / "stereo-data"
+DEFAULT_DEPTH_RUN = Path(".cache") / "depth-run"
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,72 @@ def _data_seg_run(args: argparse.Namespace) -> int:
     sizes = ", ".join(f"{s} {len(v)}" for s, v in m["splits"].items())
     print(
         f"{args.out}: {sizes} images; manifest sha256 {manifest_hash(args.out)[:16]} "
+        f"({time.perf_counter() - t0:.0f} s)"
+    )
+    return 0
+
+
+# -- hetnav data stereo -----------------------------------------------------------------------
+_STEREO_COUNTS = ("corridor", "people", "chairs", "val", "test", "ood")
+
+
+def _data_stereo_args(p: argparse.ArgumentParser) -> None:
+    from hetnav.config import DepthDataConfig
+
+    d = DepthDataConfig()
+    p.add_argument(
+        "--out",
+        default=str(DEFAULT_STEREO_DATA),
+        metavar="DIR",
+        help=f"(default {DEFAULT_STEREO_DATA})",
+    )
+    p.add_argument("--config", metavar="TOML", help="DepthDataConfig keys (n_corridor, seed, ...)")
+    for name in _STEREO_COUNTS:
+        where = "train pairs of" if name in ("corridor", "people", "chairs") else "pairs in"
+        p.add_argument(
+            f"--n-{name}",
+            type=_nonneg_int,
+            metavar="N",
+            help=f"{where} {name} (default {getattr(d, 'n_' + name)})",
+        )
+    p.add_argument("--seed", type=_nonneg_int, help=f"data set seed (default {d.seed})")
+    p.add_argument(
+        "--splits", default="train,val,test,ood", help="comma-separated splits (default all)"
+    )
+    p.add_argument("--workers", type=_pos_int, help="rendering processes (default: CPUs, max 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def stereo_data_config(args: argparse.Namespace):
+    """The :class:`DepthDataConfig` of ``--config`` overridden by the command-line options."""
+    from hetnav.config import DepthDataConfig, load_toml
+
+    cfg = load_toml(args.config, DepthDataConfig) if args.config else DepthDataConfig()
+    over = {f"n_{s}": getattr(args, f"n_{s}") for s in _STEREO_COUNTS}
+    over["seed"] = args.seed
+    over = {k: v for k, v in over.items() if v is not None}
+    return dataclasses.replace(cfg, **over) if over else cfg
+
+
+def _data_stereo_run(args: argparse.Namespace) -> int:
+    import time
+
+    from hetnav.perception.datasets import default_workers, manifest_hash
+    from hetnav.perception.stereo_data import build_stereo
+
+    cfg = stereo_data_config(args)
+    splits = tuple(s.strip() for s in args.splits.split(",") if s.strip())
+    t0 = time.perf_counter()
+    m = build_stereo(
+        args.out,
+        cfg,
+        splits=splits,
+        workers=args.workers or default_workers(),
+        progress=not args.no_progress,
+    )
+    sizes = ", ".join(f"{s} {len(v)}" for s, v in m["splits"].items())
+    print(
+        f"{args.out}: {sizes} pairs; manifest sha256 {manifest_hash(args.out)[:16]} "
         f"({time.perf_counter() - t0:.0f} s)"
     )
     return 0
@@ -194,6 +262,11 @@ DATA_COMMANDS: dict[str, Command] = {
         "render the segmentation data set (train, val, test, out-of-distribution)",
         _data_seg_args,
         _data_seg_run,
+    ),
+    "stereo": Command(
+        "render the stereo data set of the depth model (train, val, test, out-of-distribution)",
+        _data_stereo_args,
+        _data_stereo_run,
     ),
 }
 

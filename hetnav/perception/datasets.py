@@ -59,14 +59,20 @@ __all__ = [
     "FORMAT",
     "SPLITS",
     "SPLIT_SEED_OFFSETS",
+    "SEG",
+    "DatasetKind",
     "SegSplit",
+    "build",
     "build_dataset",
     "centre_crop",
     "load_split",
     "manifest_hash",
     "ood_world",
     "read_manifest",
+    "read_png",
+    "render_scenes",
     "render_world",
+    "write_pngs",
 ]
 
 FORMAT = "hetnav-seg-dataset"
@@ -103,21 +109,29 @@ class SegSplit:
 
 
 # -- sampling worlds, poses, obstacles -------------------------------------------------------
-def _rng(cfg: SegDataConfig, split: str, k: int, purpose: int) -> np.random.Generator:
+def _rng(cfg: Any, split: str, k: int, purpose: int) -> np.random.Generator:
     ss = np.random.SeedSequence([cfg.seed, SPLITS.index(split), k, purpose])
     return np.random.Generator(np.random.PCG64(ss))
 
 
-def world_seed(cfg: SegDataConfig, split: str, k: int) -> int:
+def world_seed(cfg: Any, split: str, k: int) -> int:
     """Generator seed of world ``k`` of ``split``."""
     return SPLIT_SEED_OFFSETS[split] + 1_000_000 * cfg.seed + k
 
 
-def _world_for(cfg: SegDataConfig, split: str, k: int) -> WorldSpec:
+def _world_for(
+    cfg: Any,
+    split: str,
+    k: int,
+    kinds: tuple[str, ...] = WORLD_KINDS,
+    p: tuple[float, ...] | None = WORLD_KIND_P,
+) -> WorldSpec:
+    """World ``k`` of ``split``: a generator of ``kinds`` (drawn with probabilities ``p``) at
+    :func:`world_seed`, with the out-of-distribution appearance in the ``ood`` split."""
     from hetnav.worldgen import generate
 
     rng = _rng(cfg, split, k, 0)
-    kind = str(rng.choice(WORLD_KINDS, p=WORLD_KIND_P))
+    kind = str(rng.choice(kinds, p=p if len(kinds) == len(p or ()) else None))
     params: dict[str, Any] = {}
     if kind == "office":
         params["furniture"] = int(rng.integers(1, 6))
@@ -291,6 +305,7 @@ def _place_obstacles(
     *,
     ood: bool,
     hfov_deg: float,
+    kinds: tuple[str, ...] = _KINDS,
 ) -> list[Obstacle]:
     """Up to ``n`` obstacles in view of ``pose`` on free floor.
 
@@ -321,7 +336,7 @@ def _place_obstacles(
     for _ in range(n):
         for _try in range(40):
             j = int(rng.integers(len(cand_x)))
-            kind = str(rng.choice(_KINDS))
+            kind = str(rng.choice(kinds))
             L, W, H, z0 = _obstacle_dims(kind, rng)
             half_diag = 0.5 * math.hypot(L, W)
             if g.clearance_m[cand_y[j], cand_x[j]] < half_diag + pad:
@@ -347,6 +362,55 @@ def _place_obstacles(
 
 
 # -- rendering -------------------------------------------------------------------------------
+def render_scenes(
+    spec: WorldSpec,
+    cam: CameraConfig,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    ood: bool,
+    added: tuple[int, int],
+    kinds: tuple[str, ...] = _KINDS,
+    stereo: bool = False,
+) -> list[tuple[Any, dict[str, Any]]]:
+    """``n`` views of world ``spec``: per view a camera pose (:func:`_sample_pose`), between
+    ``added[0]`` and ``added[1]`` obstacles of ``kinds`` placed in view, new lighting.
+
+    Returns ``(frame, meta)`` pairs: a :class:`~hetnav.types.CameraFrame` (a
+    :class:`~hetnav.types.StereoFrame` with ``stereo``) and its JSON-serialisable record.
+    """
+    from hetnav.sim import NavEnv
+
+    grids = _world_grids(spec)
+    out = []
+    with NavEnv(spec, SimConfig(camera=cam, render_camera=False)) as env:
+        for j in range(n):
+            pose = _sample_pose(rng, grids)
+            lo, hi = (4, 7) if ood else added
+            k = int(rng.integers(lo, hi + 1)) if hi > 0 else 0
+            objs = _place_obstacles(
+                spec, grids, pose, rng, k, ood=ood, hfov_deg=cam.hfov_deg, kinds=kinds
+            )
+            env.reset(seed=0, options={"obstacles": objs, "start": pose})
+            lighting = _lighting(rng, ood)
+            env.camera.lighting = lighting
+            frame = env.render_stereo(pose) if stereo else env.render(pose)
+            meta = {
+                "world": {
+                    "generator": spec.generator.name,
+                    "seed": spec.generator.seed,
+                    "params": spec.generator.params,
+                },
+                "pose": [pose.x, pose.y, pose.theta],
+                "added_obstacles": [o.to_dict() for o in objs],
+                "lighting": lighting.to_dict(),
+                "n_world_obstacles": len(spec.obstacles),
+                "image": j,
+            }
+            out.append((frame, meta))
+    return out
+
+
 def render_world(
     cfg: SegDataConfig, split: str, k: int
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]]:
@@ -355,38 +419,17 @@ def render_world(
     Returns ``images_per_world`` tuples ``(rgb (H, W, 3) uint8, labels (H, W) uint8,
     instances (H, W) int32, meta)`` at the render size; ``meta`` is JSON-serialisable.
     """
-    from hetnav.sim import NavEnv
-
     spec = _world_for(cfg, split, k)
-    rng = _rng(cfg, split, k, 2)
-    ood = split == "ood"
     cam = CameraConfig(width=cfg.render_width, height=cfg.render_height)
-    grids = _world_grids(spec)
-    out = []
-    with NavEnv(spec, SimConfig(camera=cam, render_camera=False)) as env:
-        for j in range(cfg.images_per_world):
-            pose = _sample_pose(rng, grids)
-            lo, hi = (4, 7) if ood else (0, cfg.max_added_obstacles)
-            n = int(rng.integers(lo, hi + 1)) if hi > 0 else 0
-            added = _place_obstacles(spec, grids, pose, rng, n, ood=ood, hfov_deg=cam.hfov_deg)
-            env.reset(seed=0, options={"obstacles": added, "start": pose})
-            lighting = _lighting(rng, ood)
-            env.camera.lighting = lighting
-            frame = env.render(pose)
-            meta = {
-                "world": {
-                    "generator": spec.generator.name,
-                    "seed": spec.generator.seed,
-                    "params": spec.generator.params,
-                },
-                "pose": [pose.x, pose.y, pose.theta],
-                "added_obstacles": [o.to_dict() for o in added],
-                "lighting": lighting.to_dict(),
-                "n_world_obstacles": len(spec.obstacles),
-                "image": j,
-            }
-            out.append((frame.rgb, frame.labels, frame.instances, meta))
-    return out
+    views = render_scenes(
+        spec,
+        cam,
+        cfg.images_per_world,
+        _rng(cfg, split, k, 2),
+        ood=split == "ood",
+        added=(0, cfg.max_added_obstacles),
+    )
+    return [(f.rgb, f.labels, f.instances, meta) for f, meta in views]
 
 
 def _png(path: Path, img: np.ndarray) -> str:
@@ -400,28 +443,62 @@ def _png(path: Path, img: np.ndarray) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def write_pngs(root: Path, split: str, sid: str, images: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Write ``images`` (name -> array, RGB as given: colour images are stored BGR by cv2, so
+    pass them flipped) as ``<split>/<sid>_<name>.png``; the record's ``files`` and ``sha256``."""
+    files = {key: f"{split}/{sid}_{key}.png" for key in images}
+    sha = {key: _png(root / files[key], img) for key, img in images.items()}
+    return {"files": files, "sha256": sha}
+
+
 def _render_and_write(task: tuple[SegDataConfig, str, int, str]) -> list[dict[str, Any]]:
     cfg, split, k, root = task
-    folder = Path(root) / split
     records = []
     for rgb, labels, inst, meta in render_world(cfg, split, k):
         sid = f"{k:05d}_{meta['image']}"
-        files = {
-            "rgb": f"{split}/{sid}_rgb.png",
-            "label": f"{split}/{sid}_label.png",
-            "inst": f"{split}/{sid}_inst.png",
+        images = {
+            "rgb": rgb[:, :, ::-1],
+            "label": labels,
+            "inst": (inst + 1).astype(np.uint16),
         }
-        sha = {
-            "rgb": _png(folder / f"{sid}_rgb.png", rgb[:, :, ::-1]),
-            "label": _png(folder / f"{sid}_label.png", labels),
-            "inst": _png(folder / f"{sid}_inst.png", (inst + 1).astype(np.uint16)),
-        }
-        records.append({"id": f"{split}/{sid}", "files": files, "sha256": sha, **meta})
+        records.append(
+            {"id": f"{split}/{sid}", **write_pngs(Path(root), split, sid, images), **meta}
+        )
     return records
 
 
-def _split_count(cfg: SegDataConfig, split: str) -> int:
-    return int(getattr(cfg, f"n_{split}"))
+@dataclass(frozen=True)
+class DatasetKind:
+    """What :func:`build` needs to know of one data set: its manifest format, its splits, how
+    many samples each holds, the render tasks of a split (one per world, module-level
+    ``worker(task)`` returning the records, picklable for the process pool) and the command
+    that renders it (for error messages)."""
+
+    format: str
+    version: int
+    splits: tuple[str, ...]
+    count: Any  # (cfg, split) -> int
+    tasks: Any  # (cfg, split, root) -> list of tasks
+    worker: Any  # task -> list of records
+    command: str
+    extra: Any = None  # cfg -> dict of extra manifest entries
+
+
+def _seg_tasks(cfg: SegDataConfig, split: str, root: str) -> list[tuple]:
+    n_worlds = math.ceil(int(getattr(cfg, f"n_{split}")) / cfg.images_per_world)
+    return [(cfg, split, k, root) for k in range(n_worlds)]
+
+
+SEG = DatasetKind(
+    format=FORMAT,
+    version=FORMAT_VERSION,
+    splits=SPLITS,
+    count=lambda cfg, split: int(getattr(cfg, f"n_{split}")),
+    tasks=_seg_tasks,
+    worker=_render_and_write,
+    command="hetnav data seg",
+    extra=lambda cfg: {"classes": {lab.name.lower(): int(lab) for lab in Label}},
+)
 
 
 def build_dataset(
@@ -432,7 +509,23 @@ def build_dataset(
     workers: int = 1,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Render the data set into folder ``out`` and write its manifest; returns the manifest.
+    """Render the segmentation data set into folder ``out`` (see :func:`build`)."""
+    return build(
+        out, cfg or SegDataConfig(), SEG, splits=splits, workers=workers, progress=progress
+    )
+
+
+def build(
+    out: str | Path,
+    cfg: Any,
+    kind: DatasetKind,
+    *,
+    splits: Iterable[str] | None = None,
+    workers: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Render data set ``kind`` of config ``cfg`` into folder ``out`` and write its manifest;
+    returns the manifest.
 
     A folder that already holds a manifest of the same configuration with all of the asked
     splits is left as it is (the data set is a cache). ``workers`` processes render worlds in
@@ -440,20 +533,19 @@ def build_dataset(
     """
     from tqdm import tqdm
 
-    cfg = cfg or SegDataConfig()
     root = Path(out)
-    splits = tuple(splits)
+    splits = tuple(kind.splits if splits is None else splits)
     for s in splits:
-        if s not in SPLITS:
-            raise UsageError(f"unknown split {s!r} (known: {', '.join(SPLITS)})")
+        if s not in kind.splits:
+            raise UsageError(f"unknown split {s!r} (known: {', '.join(kind.splits)})")
     if root.exists() and not root.is_dir():
         raise UsageError(f"{root}: --out exists and is not a folder")
     manifest_path = root / "manifest.json"
     old: dict[str, Any] | None = None
     if root.is_dir() and any(root.iterdir()):
         if not manifest_path.is_file():
-            raise UsageError(f"{root}: folder is not empty and holds no {FORMAT} manifest")
-        old = read_manifest(root)
+            raise UsageError(f"{root}: folder is not empty and holds no {kind.format} manifest")
+        old = read_manifest(root, kind)
         if old["config"] == dataclasses.asdict(cfg) and all(s in old["splits"] for s in splits):
             return old
     try:
@@ -468,26 +560,25 @@ def build_dataset(
         else {}
     )
     manifest: dict[str, Any] = {
-        "format": FORMAT,
-        "version": FORMAT_VERSION,
+        "format": kind.format,
+        "version": kind.version,
         "config": dataclasses.asdict(cfg),
-        "classes": {lab.name.lower(): int(lab) for lab in Label},
+        **(kind.extra(cfg) if kind.extra else {}),
         "splits": dict(keep),
     }
     for split in splits:
-        n = _split_count(cfg, split)
-        n_worlds = math.ceil(n / cfg.images_per_world)
-        tasks = [(cfg, split, k, str(root)) for k in range(n_worlds)]
+        n = kind.count(cfg, split)
+        tasks = kind.tasks(cfg, split, str(root))
         records: list[dict[str, Any]] = []
         bar = tqdm(total=n, desc=f"render {split}", unit="img", disable=not progress)
-        if workers > 1 and n_worlds > 1:
+        if workers > 1 and len(tasks) > 1:
             with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-                for recs in pool.map(_render_and_write, tasks):
+                for recs in pool.map(kind.worker, tasks):
                     records += recs
                     bar.update(len(recs))
         else:
             for t in tasks:
-                recs = _render_and_write(t)
+                recs = kind.worker(t)
                 records += recs
                 bar.update(len(recs))
         bar.close()
@@ -503,20 +594,40 @@ def build_dataset(
 
 
 # -- reading ---------------------------------------------------------------------------------
-def read_manifest(root: str | Path) -> dict[str, Any]:
+def read_manifest(root: str | Path, kind: DatasetKind = SEG) -> dict[str, Any]:
     """The manifest of the data set in ``root``; :class:`UsageError` names a bad file."""
     path = Path(root) / "manifest.json"
     try:
         m = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise UsageError(f"{path}: no data set here (run: hetnav data seg --out {root})") from None
+        raise UsageError(f"{path}: no data set here (run: {kind.command} --out {root})") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise UsageError(f"{path}: not a readable manifest: {exc}") from None
-    if not isinstance(m, dict) or m.get("format") != FORMAT:
-        raise UsageError(f"{path}: not a {FORMAT} manifest")
-    if m.get("version") != FORMAT_VERSION:
-        raise UsageError(f"{path}: manifest version {m.get('version')}, expected {FORMAT_VERSION}")
+    if not isinstance(m, dict) or m.get("format") != kind.format:
+        raise UsageError(f"{path}: not a {kind.format} manifest")
+    if m.get("version") != kind.version:
+        raise UsageError(f"{path}: manifest version {m.get('version')}, expected {kind.version}")
     return m
+
+
+def read_png(
+    root: str | Path, rec: dict[str, Any], key: str, flag: int, verify: bool
+) -> np.ndarray:
+    """Image ``key`` of manifest record ``rec``, checked against its SHA-256 with ``verify``;
+    :class:`UsageError` names a missing, altered or unreadable file."""
+    import cv2
+
+    path = Path(root) / rec["files"][key]
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read: {exc.strerror}") from None
+    if verify and hashlib.sha256(data).hexdigest() != rec["sha256"][key]:
+        raise UsageError(f"{path}: SHA-256 differs from the manifest (file altered)")
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
+    if img is None:
+        raise UsageError(f"{path}: not a readable PNG")
+    return img
 
 
 def manifest_hash(root: str | Path) -> str:
@@ -574,23 +685,14 @@ def load_split(
     labels = np.empty((n, H, W), np.uint8)
     inst = np.empty((n, H, W), np.int32)
     for i, r in enumerate(tqdm(recs, desc=f"load {split}", disable=not progress)):
-        arrays = {}
-        for key, flag in (
-            ("rgb", cv2.IMREAD_COLOR),
-            ("label", cv2.IMREAD_GRAYSCALE),
-            ("inst", cv2.IMREAD_UNCHANGED),
-        ):
-            path = Path(root) / r["files"][key]
-            try:
-                data = path.read_bytes()
-            except OSError as exc:
-                raise UsageError(f"{path}: cannot read: {exc.strerror}") from None
-            if verify and hashlib.sha256(data).hexdigest() != r["sha256"][key]:
-                raise UsageError(f"{path}: SHA-256 differs from the manifest (file altered)")
-            img = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
-            if img is None:
-                raise UsageError(f"{path}: not a readable PNG")
-            arrays[key] = img
+        arrays = {
+            key: read_png(root, r, key, flag, verify)
+            for key, flag in (
+                ("rgb", cv2.IMREAD_COLOR),
+                ("label", cv2.IMREAD_GRAYSCALE),
+                ("inst", cv2.IMREAD_UNCHANGED),
+            )
+        }
         if crop:
             arrays = {k: centre_crop(v, H, W) for k, v in arrays.items()}
         rgb[i] = arrays["rgb"][:, :, ::-1]

@@ -21,7 +21,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import math
 import os
 import shutil
 import time
@@ -46,6 +45,14 @@ from hetnav.perception.model_io import (
     load_checkpoint,
     model_from_checkpoint,
     save_checkpoint,
+)
+from hetnav.perception.training import (
+    bf16_supported,
+    colour_jitter,
+    gen,
+    lr_factor,
+    resume_state,
+    save_state,
 )
 
 __all__ = ["StageSummary", "TrainData", "TrainSummary", "seg_loss", "train", "train_stage"]
@@ -102,10 +109,6 @@ def class_targets(labels: np.ndarray, classes: tuple[str, ...]) -> np.ndarray:
 
 
 # -- batches -------------------------------------------------------------------------------
-def _gen(*key: int) -> np.random.Generator:
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(list(key))))
-
-
 class _Batches:
     """Deterministic batches of augmented crops: ``batch(step)`` depends only on the seed,
     the stage and ``step``."""
@@ -121,7 +124,7 @@ class _Batches:
 
     def _order(self, epoch: int) -> np.ndarray:
         if self._perm is None or self._perm[0] != epoch:
-            order = _gen(self.cfg.seed, self.key, 0, epoch).permutation(len(self.data.rgb))
+            order = gen(self.cfg.seed, self.key, 0, epoch).permutation(len(self.data.rgb))
             self._perm = (epoch, order)
         return self._perm[1]
 
@@ -131,13 +134,12 @@ class _Batches:
         order = self._order(epoch)
         b = cfg.batch_size
         idx = [order[(pos * b + i) % len(order)] for i in range(b)]
-        rng = _gen(cfg.seed, self.key, 1, step)
+        rng = gen(cfg.seed, self.key, 1, step)
         w_in, h_in = self.data.input_size
         _, hr, wr, _ = self.data.rgb.shape
         cw = min(cfg.crop_width, w_in, wr)
         xs = np.empty((b, h_in, cw, 3), np.float32)
         ys = np.empty((b, h_in, cw), np.int64)
-        j = cfg.colour_jitter
         for i, k in enumerate(idx):
             oy = int(rng.integers(0, hr - h_in + 1))
             ox = int(rng.integers(0, wr - cw + 1))
@@ -145,12 +147,7 @@ class _Batches:
             lab = self.data.target[k, oy : oy + h_in, ox : ox + cw]
             if cfg.hflip and rng.random() < 0.5:
                 img, lab = img[:, ::-1], lab[:, ::-1]
-            if j > 0:
-                contrast = rng.uniform(1 - j, 1 + j)
-                bright = rng.uniform(1 - j, 1 + j)
-                gain = rng.uniform(1 - j / 2, 1 + j / 2, size=3).astype(np.float32)
-                m = img.mean()
-                img = np.clip(((img - m) * contrast + m) * bright * gain, 0.0, 1.0)
+            (img,) = colour_jitter([img], rng, cfg.colour_jitter)
             xs[i] = (img - self.mean) / self.std
             ys[i] = lab
         x = torch.from_numpy(np.ascontiguousarray(xs.transpose(0, 3, 1, 2)))
@@ -184,23 +181,6 @@ def seg_loss(
         parts["kd"] = float(kd.detach())
     parts["total"] = float(total.detach())
     return total, parts
-
-
-def bf16_supported() -> bool:
-    """Whether this CPU runs bfloat16 convolutions natively (oneDNN with AVX-512 BF16/AMX)."""
-    try:
-        return bool(torch.backends.mkldnn.is_available()) and bool(
-            torch.ops.mkldnn._is_mkldnn_bf16_supported()
-        )
-    except (AttributeError, RuntimeError):  # pragma: no cover - older or unusual builds
-        return False
-
-
-def _lr_factor(step: int, cfg: SegTrainConfig, steps: int) -> float:
-    if step < cfg.warmup_steps:
-        return 0.1 + 0.9 * step / max(cfg.warmup_steps, 1)
-    t = (step - cfg.warmup_steps) / max(steps - cfg.warmup_steps, 1)
-    return 0.01 + 0.99 * 0.5 * (1.0 + math.cos(math.pi * min(t, 1.0)))
 
 
 # -- validation ------------------------------------------------------------------------------
@@ -265,12 +245,6 @@ class TrainSummary:
         return [s.line() for s in self.stages] + [f"training time: {total / 60:.1f} min"]
 
 
-def _atomic_save(obj: Any, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(obj, tmp)
-    tmp.replace(path)
-
-
 def _options(cfg: SegTrainConfig, data: TrainData) -> dict[str, Any]:
     return {
         "train_config": dataclasses.asdict(cfg),
@@ -305,19 +279,7 @@ def train_stage(
     options = _options(cfg, data)
     out.mkdir(parents=True, exist_ok=True)
     last = out / f"{stage}_last.pt"
-    step, elapsed, log = 0, 0.0, []
-    if resume and last.is_file():
-        ck = torch.load(last, map_location="cpu", weights_only=True)
-        if ck.get("options") != json.loads(json.dumps(options)):
-            raise UsageError(
-                f"{last}: was written with other training options or data; "
-                "resume with the same ones or use another --out"
-            )
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        step, elapsed, log = int(ck["step"]), float(ck["elapsed_s"]), list(ck["log"])
-    elif last.exists() and not resume:
-        raise UsageError(f"{last}: a checkpoint is already there; pass --resume or another --out")
+    step, elapsed, log = resume_state(last, model, opt, options, resume)
     model.train()
     model.to(memory_format=torch.channels_last)
     if teacher is not None:
@@ -328,24 +290,11 @@ def train_stage(
     load0 = os.getloadavg()[0]
     bar = tqdm(total=steps, initial=step, desc=f"train {stage}", unit="step", disable=not progress)
 
-    def checkpoint() -> None:
-        _atomic_save(
-            {
-                "model": model.state_dict(),
-                "optimizer": opt.state_dict(),
-                "step": step,
-                "elapsed_s": elapsed,
-                "log": log,
-                "options": json.loads(json.dumps(options)),
-            },
-            last,
-        )
-
     t_start = time.perf_counter() - elapsed
     val: dict[str, float] = {}
     while step < steps:
         for g in opt.param_groups:
-            g["lr"] = cfg.lr * _lr_factor(step, cfg, steps)
+            g["lr"] = cfg.lr * lr_factor(step, cfg.warmup_steps, steps)
         x, y = batches.batch(step)
         x = x.contiguous(memory_format=torch.channels_last)
         t_logits = None
@@ -370,7 +319,7 @@ def train_stage(
                 f"obstacle IoU {val['val_iou_obstacle']:.4f}"
             )
         if step % cfg.checkpoint_every == 0 or step == steps:
-            checkpoint()
+            save_state(last, model, opt, step, elapsed, log, options)
     bar.close()
     val = validate(model, data, model_cfg.classes)
     with open(out / f"{stage}_log.csv", "w", newline="", encoding="utf-8") as f:

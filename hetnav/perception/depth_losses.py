@@ -1,0 +1,107 @@
+"""The self-supervised stereo loss of Monodepth (Godard et al. 2017; the paper's Eq. 3).
+
+Per scale ``s`` and view, with ``I~`` the view reconstructed from the other one by warping it
+with the predicted disparity:
+
+* appearance matching ``a * (1 - SSIM(I, I~)) / 2 + (1 - a) * |I - I~|``, ``a = 0.85``, with
+  a 3x3 SSIM;
+* edge-aware smoothness ``|dx d| exp(-|dx I|) + |dy d| exp(-|dy I|)``, weighted
+  ``0.1 / 2**s``;
+* left-right consistency ``|d_L - warp(d_R, -d_L)|`` (and its mirror), weighted 1.0.
+
+Disparities are fractions of the image width. Warping is horizontal bilinear sampling with
+``grid_sample(align_corners=True)``: there the normalised coordinate spans ``W - 1`` pixels,
+so a shift of ``d * W`` pixels is ``2 d W / (W - 1)`` in normalised units. The left view is
+reconstructed as ``I~_L(x) = I_R(x - d_L(x))`` (the right camera sits at +x), the right as
+``I~_R(x) = I_L(x + d_R(x))``. Ground-truth depth never enters.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+__all__ = ["edge_aware_smoothness", "monodepth_loss", "ssim", "warp_horizontal"]
+
+_C1 = 0.01**2
+_C2 = 0.03**2
+
+
+def warp_horizontal(img: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
+    """``img (N, C, H, W)`` sampled at ``x + disp * W`` (bilinear, border values outside).
+
+    disp : (N, 1, H, W) horizontal shift as a fraction of the width (negative: to the left)
+    """
+    n, _, h, w = img.shape
+    xs = torch.linspace(-1.0, 1.0, w, dtype=img.dtype, device=img.device)
+    ys = torch.linspace(-1.0, 1.0, h, dtype=img.dtype, device=img.device)
+    gx = xs.view(1, 1, w) + disp[:, 0] * (2.0 * w / max(w - 1, 1))
+    gy = ys.view(1, h, 1).expand(n, h, w)
+    grid = torch.stack([gx, gy], dim=-1)
+    return F.grid_sample(img, grid, mode="bilinear", padding_mode="border", align_corners=True)
+
+
+def ssim(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """Per-pixel SSIM of ``x`` and ``y (N, C, H, W)`` over 3x3 windows (reflection padding,
+    so the map has the images' size); 1 where ``x == y``."""
+    x = F.pad(x, (1, 1, 1, 1), mode="reflect")
+    y = F.pad(y, (1, 1, 1, 1), mode="reflect")
+    mu_x = F.avg_pool2d(x, 3, 1)
+    mu_y = F.avg_pool2d(y, 3, 1)
+    sxx = F.avg_pool2d(x * x, 3, 1) - mu_x * mu_x
+    syy = F.avg_pool2d(y * y, 3, 1) - mu_y * mu_y
+    sxy = F.avg_pool2d(x * y, 3, 1) - mu_x * mu_y
+    num = (2 * mu_x * mu_y + _C1) * (2 * sxy + _C2)
+    den = (mu_x * mu_x + mu_y * mu_y + _C1) * (sxx + syy + _C2)
+    return num / den
+
+
+def _appearance(img: torch.Tensor, est: torch.Tensor, alpha: float) -> torch.Tensor:
+    dssim = torch.clamp((1.0 - ssim(img, est)) / 2.0, 0.0, 1.0)
+    return alpha * dssim.mean() + (1.0 - alpha) * (img - est).abs().mean()
+
+
+def edge_aware_smoothness(disp: torch.Tensor, img: torch.Tensor) -> torch.Tensor:
+    """Mean ``|dx d| exp(-|dx I|) + |dy d| exp(-|dy I|)`` of ``disp (N, 1, H, W)`` and
+    ``img (N, C, H, W)`` (image gradients averaged over channels)."""
+    dx_d = (disp[..., :, 1:] - disp[..., :, :-1]).abs()
+    dy_d = (disp[..., 1:, :] - disp[..., :-1, :]).abs()
+    dx_i = (img[..., :, 1:] - img[..., :, :-1]).abs().mean(1, keepdim=True)
+    dy_i = (img[..., 1:, :] - img[..., :-1, :]).abs().mean(1, keepdim=True)
+    return (dx_d * torch.exp(-dx_i)).mean() + (dy_d * torch.exp(-dy_i)).mean()
+
+
+def monodepth_loss(
+    disps: list[torch.Tensor],
+    left: torch.Tensor,
+    right: torch.Tensor,
+    *,
+    ssim_weight: float = 0.85,
+    smooth_weight: float = 0.1,
+    lr_weight: float = 1.0,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Godard's loss summed over the scales of ``disps`` (``d_s (N, 2, H/2**s, W/2**s)``,
+    channel 0 left, 1 right) for the pair ``left``, ``right (N, 3, H, W)`` in [0, 1]; the
+    images are area-downsampled to each scale. Returns the total and its parts."""
+    total = torch.zeros((), dtype=torch.float32)
+    ap_sum = sm_sum = lr_sum = 0.0
+    for s, d in enumerate(disps):
+        d = d.float()
+        if s == 0:
+            il, ir = left, right
+        else:
+            il, ir = F.avg_pool2d(left, 2**s), F.avg_pool2d(right, 2**s)
+        dl, dr = d[:, :1], d[:, 1:2]
+        left_est = warp_horizontal(ir, -dl)
+        right_est = warp_horizontal(il, dr)
+        ap = _appearance(il, left_est, ssim_weight) + _appearance(ir, right_est, ssim_weight)
+        sm = edge_aware_smoothness(dl, il) + edge_aware_smoothness(dr, ir)
+        lr = (dl - warp_horizontal(dr, -dl)).abs().mean() + (
+            dr - warp_horizontal(dl, dr)
+        ).abs().mean()
+        total = total + ap + smooth_weight / 2**s * sm + lr_weight * lr
+        ap_sum += float(ap.detach())
+        sm_sum += float(sm.detach())
+        lr_sum += float(lr.detach())
+    parts = {"total": float(total.detach()), "appearance": ap_sum, "smooth": sm_sum, "lr": lr_sum}
+    return total, parts
