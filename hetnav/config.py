@@ -577,7 +577,7 @@ class DepthTrainConfig:
     """
 
     model: DepthModelConfig = field(default_factory=DepthModelConfig)
-    steps: int = 3000
+    steps: int = 2500  # about 50 min at 256x128 on 2 shared CPU cores (bf16)
     batch_size: int = 8
     lr: float = 1e-3  # Adam, warm-up then cosine decay
     weight_decay: float = 0.0

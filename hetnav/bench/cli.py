@@ -31,6 +31,7 @@ EVALS: dict[str, str] = {
     "mapping": "hetnav.mapping.evaluate_sim",
     "localization": "hetnav.localization.evaluate",
     "seg": "hetnav.perception.evaluate_seg",
+    "depth": "hetnav.perception.evaluate_depth",
 }
 
 

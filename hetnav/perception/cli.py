@@ -256,6 +256,78 @@ def _train_seg_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- hetnav train depth -----------------------------------------------------------------------
+def _train_depth_args(p: argparse.ArgumentParser) -> None:
+    from hetnav.config import DepthTrainConfig
+
+    d = DepthTrainConfig()
+    p.add_argument(
+        "--data",
+        default=str(DEFAULT_STEREO_DATA),
+        metavar="DIR",
+        help=f"data set from 'hetnav data stereo' (default {DEFAULT_STEREO_DATA}; rendered if "
+        "absent)",
+    )
+    p.add_argument(
+        "--out",
+        default=str(DEFAULT_DEPTH_RUN),
+        metavar="DIR",
+        help=f"run folder: checkpoints, weights, options, log (default {DEFAULT_DEPTH_RUN})",
+    )
+    p.add_argument("--config", metavar="TOML", help="DepthTrainConfig keys ([model], lr, ...)")
+    p.add_argument("--steps", type=_nonneg_int, help=f"default {d.steps}")
+    p.add_argument("--batch-size", type=_pos_int, help=f"default {d.batch_size}")
+    p.add_argument("--seed", type=_nonneg_int, help=f"default {d.seed}")
+    p.add_argument("--threads", type=_pos_int, help=f"torch CPU threads (default {d.threads})")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from the run folder's last checkpoint (same options)",
+    )
+    p.add_argument(
+        "--export",
+        metavar="FILE",
+        help="also copy the trained weights to FILE (e.g. hetnav/assets/depth/monodepth.pt)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def depth_train_config(args: argparse.Namespace):
+    from hetnav.config import DepthTrainConfig, load_toml
+
+    cfg = load_toml(args.config, DepthTrainConfig) if args.config else DepthTrainConfig()
+    over = {
+        "steps": args.steps,
+        "batch_size": args.batch_size,
+        "seed": args.seed,
+        "threads": args.threads,
+    }
+    over = {k: v for k, v in over.items() if v is not None}
+    return dataclasses.replace(cfg, **over) if over else cfg
+
+
+def _train_depth_run(args: argparse.Namespace) -> int:
+    from hetnav.perception.datasets import default_workers
+    from hetnav.perception.stereo_data import build_stereo
+    from hetnav.perception.train_depth import train_depth
+
+    cfg = depth_train_config(args)
+    data = Path(args.data)
+    if not (data / "manifest.json").is_file():
+        if data.exists() and (not data.is_dir() or any(data.iterdir())):
+            raise UsageError(f"{data}: not a stereo data set (no manifest.json)")
+        print(f"{data}: no data set yet; rendering the default one first")
+        build_stereo(
+            data, splits=("train", "val"), workers=default_workers(), progress=not args.no_progress
+        )
+    summary = train_depth(
+        data, args.out, cfg, resume=args.resume, progress=not args.no_progress, export=args.export
+    )
+    for line in summary.lines():
+        print(line)
+    return 0
+
+
 #: ``hetnav data NAME``
 DATA_COMMANDS: dict[str, Command] = {
     "seg": Command(
@@ -276,6 +348,11 @@ TRAIN_COMMANDS: dict[str, Command] = {
         "train the segmentation teacher, then distil the student from it",
         _train_seg_args,
         _train_seg_run,
+    ),
+    "depth": Command(
+        "train the depth model self-supervised on stereo pairs, then fit its depth conversion",
+        _train_depth_args,
+        _train_depth_run,
     ),
 }
 

@@ -39,8 +39,11 @@ __all__ = [
     "count_macs",
     "count_params",
     "label_values",
+    "load_blob",
     "load_checkpoint",
+    "load_state",
     "model_from_checkpoint",
+    "save_blob",
     "save_checkpoint",
 ]
 
@@ -105,10 +108,43 @@ def count_macs(model: nn.Module, width: int, height: int) -> int:
     return total
 
 
+def save_blob(path: str | Path, blob: dict[str, Any]) -> str:
+    """``torch.save`` a weights file's contents (plain containers and tensors) to ``path``
+    atomically; returns the file's SHA-256."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(f".{p.name}.tmp")
+    torch.save(blob, tmp)
+    tmp.replace(p)
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def load_blob(
+    path: str | Path, fmt: str, version: int, required: tuple[str, ...]
+) -> dict[str, Any]:
+    """Read a weights file of format ``fmt`` with ``weights_only=True``; :class:`ModelError`
+    names a missing, unreadable, foreign or incomplete file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ModelError(f"{p}: model weights not found")
+    try:
+        blob = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for a damaged file
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"{p}: corrupt or unreadable weights file ({reason[:120]})") from None
+    if not isinstance(blob, dict) or blob.get("format") != fmt:
+        raise ModelError(f"{p}: not a {fmt} weights file")
+    if blob.get("version") != version:
+        raise ModelError(f"{p}: weights format version {blob.get('version')}, expected {version}")
+    for key in required:
+        if key not in blob:
+            raise ModelError(f"{p}: weights file lacks {key!r}")
+    return blob
+
+
 def save_checkpoint(path: str | Path, model: nn.Module, cfg: SegModelConfig, **meta: Any) -> str:
     """Write ``model``'s weights with their metadata to ``path`` (atomically); returns the
     file's SHA-256."""
-    p = Path(path)
     blob = {
         "format": FORMAT,
         "version": FORMAT_VERSION,
@@ -120,32 +156,26 @@ def save_checkpoint(path: str | Path, model: nn.Module, cfg: SegModelConfig, **m
         **meta,
         "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
     }
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp")
-    torch.save(blob, tmp)
-    tmp.replace(p)
-    return hashlib.sha256(p.read_bytes()).hexdigest()
+    return save_blob(path, blob)
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Read a weights file with ``weights_only=True``; :class:`ModelError` names a missing,
     unreadable or foreign file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ModelError(f"{p}: model weights not found")
+    return load_blob(
+        path, FORMAT, FORMAT_VERSION, ("model_config", "state_dict", "input_size", "normalisation")
+    )
+
+
+def load_state(model: nn.Module, state_dict: Any, source: str) -> nn.Module:
+    """``model`` with ``state_dict`` loaded, in eval mode; :class:`ModelError` when the
+    weights do not fit it."""
     try:
-        blob = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged file
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelError(f"{p}: corrupt or unreadable weights file ({reason[:120]})") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise ModelError(f"{p}: not a {FORMAT} weights file")
-    if blob.get("version") != FORMAT_VERSION:
-        raise ModelError(f"{p}: weights format version {blob.get('version')}, expected 1")
-    for key in ("model_config", "state_dict", "input_size", "normalisation"):
-        if key not in blob:
-            raise ModelError(f"{p}: weights file lacks {key!r}")
-    return blob
+        model.load_state_dict(state_dict)
+    except (RuntimeError, KeyError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0][:160]
+        raise ModelError(f"{source}: weights do not fit the network ({first})") from None
+    return model.eval()
 
 
 def model_from_checkpoint(blob: dict[str, Any], source: str = "weights") -> FasterSegNet:
@@ -155,10 +185,4 @@ def model_from_checkpoint(blob: dict[str, Any], source: str = "weights") -> Fast
         cfg = SegModelConfig(**blob["model_config"])
     except (TypeError, ValueError) as exc:
         raise ModelError(f"{source}: bad model_config: {exc}") from None
-    model = build_model(cfg)
-    try:
-        model.load_state_dict(blob["state_dict"])
-    except (RuntimeError, KeyError, TypeError) as exc:
-        first = str(exc).strip().splitlines()[0][:160]
-        raise ModelError(f"{source}: weights do not fit the network ({first})") from None
-    return model.eval()
+    return load_state(build_model(cfg), blob["state_dict"], source)  # type: ignore[return-value]

@@ -22,6 +22,8 @@ from hetnav.perception.nets.fasterseg import ConvBNReLU, ResidualBlock
 
 __all__ = ["MonodepthNet"]
 
+_INIT_DISP_LOGIT = -2.6  # sigmoid(-2.6) * 0.3 = 0.021
+
 
 class MonodepthNet(nn.Module):
     """Image ``(N, 3, H, W)`` (H, W multiples of 32) -> disparities at four scales.
@@ -58,7 +60,10 @@ class MonodepthNet(nn.Module):
             with_disp = i >= 2  # stages at strides 4, 2 and 1 see the coarser disparity
             self.iconv.append(ConvBNReLU(c + skip + (2 if with_disp else 0), c))
             if i >= 1:  # strides 8, 4, 2, 1 predict
-                self.disp[str(4 - i)] = nn.Conv2d(c, 2, 3, 1, 1)
+                head = nn.Conv2d(c, 2, 3, 1, 1)
+                # start near 2 % of the width (about 3 m at the robot camera's geometry)
+                nn.init.constant_(head.bias, _INIT_DISP_LOGIT)
+                self.disp[str(4 - i)] = head
             c_prev = c
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:

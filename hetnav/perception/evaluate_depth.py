@@ -1,0 +1,310 @@
+"""Depth accuracy on the held-out test split (and the out-of-distribution split).
+
+``hetnav eval depth`` measures the shipped depth model (or ``--weights FILE``) against the
+ground-truth depth of the left camera, at the camera's 512x256: the net sees the stored
+256x128 left image (exactly the camera image area-downsampled, as
+:meth:`~hetnav.perception.depth.DepthModel.predict` does it) and its disparity is upsampled
+to 512x256 before the conversion.
+
+Definitions (each computed once, here), over the pixels whose true depth ``z`` lies in
+``(0, 6]`` m, prediction ``p``:
+
+* ``abs_rel``: mean ``|p - z| / z``; ``delta1``: share of pixels with
+  ``max(p / z, z / p) < 1.25``; ``rmse_m``: ``sqrt(mean((p - z)^2))``;
+* error versus distance (the paper's Fig. 7): obstacle pixels (label obstacle) binned by
+  true depth in 0.5 m bins from 0.5 to 6 m, mean (``mae_m``) and 90th percentile
+  (``p90_m``) of ``|p - z|`` per bin, ``n`` pixels;
+* ``obstacle_mae_1m``: mean absolute error of obstacle pixels with true depth in
+  ``[0.75, 1.25)`` m (the bin centred on 1 m).
+
+Both conversions (geometric and the fitted Eq. 4) are measured; the headline figures are the
+weights' default conversion's.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ABS_REL_TARGET",
+    "BIN_EDGES_M",
+    "DELTA1_TARGET",
+    "DepthErrors",
+    "MAE_1M_TARGET",
+    "add_arguments",
+    "evaluate",
+    "run",
+]
+
+ABS_REL_TARGET = 0.10
+DELTA1_TARGET = 0.90
+MAE_1M_TARGET = 0.10
+MAX_DEPTH_M = 6.0
+BIN_EDGES_M = tuple(0.5 + 0.5 * i for i in range(12))  # 0.5, 1.0, ..., 6.0
+AT_1M = (0.75, 1.25)
+
+
+@dataclass
+class DepthErrors:
+    """Accumulates the figures of the module docstring over images."""
+
+    n: int = 0
+    abs_rel_sum: float = 0.0
+    sq_sum: float = 0.0
+    delta1_n: int = 0
+    images: int = 0
+    obstacle_z: list[np.ndarray] = field(default_factory=list)
+    obstacle_err: list[np.ndarray] = field(default_factory=list)
+
+    def add(self, pred: np.ndarray, truth: np.ndarray, obstacle: np.ndarray | None) -> None:
+        """One image: ``pred``, ``truth (H, W)`` metres (truth 0 = nothing), ``obstacle (H,
+        W) bool`` the obstacle pixels (or None)."""
+        p = np.asarray(pred, np.float64)
+        z = np.asarray(truth, np.float64)
+        sel = (z > 0) & (z <= MAX_DEPTH_M)
+        pv, zv = np.maximum(p[sel], 1e-6), z[sel]
+        err = np.abs(pv - zv)
+        self.n += int(zv.size)
+        self.abs_rel_sum += float((err / zv).sum())
+        self.sq_sum += float((err**2).sum())
+        self.delta1_n += int((np.maximum(pv / zv, zv / pv) < 1.25).sum())
+        self.images += 1
+        if obstacle is not None:
+            o = np.asarray(obstacle, bool) & sel
+            self.obstacle_z.append(z[o].astype(np.float32))
+            self.obstacle_err.append(np.abs(p[o] - z[o]).astype(np.float32))
+
+    def figures(self) -> dict[str, float]:
+        n = max(self.n, 1)
+        oz, oe = self._obstacles()
+        at1 = (oz >= AT_1M[0]) & (oz < AT_1M[1])
+        return {
+            "abs_rel": self.abs_rel_sum / n if self.n else float("nan"),
+            "delta1": self.delta1_n / n if self.n else float("nan"),
+            "rmse_m": float(np.sqrt(self.sq_sum / n)) if self.n else float("nan"),
+            "obstacle_mae_1m": float(oe[at1].mean()) if at1.any() else float("nan"),
+            "obstacle_pixels_1m": float(at1.sum()),
+            "pixels": float(self.n),
+            "images": float(self.images),
+        }
+
+    def _obstacles(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self.obstacle_z:
+            return np.zeros(0, np.float32), np.zeros(0, np.float32)
+        return np.concatenate(self.obstacle_z), np.concatenate(self.obstacle_err)
+
+    def bins(self) -> list[dict[str, Any]]:
+        """The error-versus-distance curve: ``{"lo_m", "hi_m", "mae_m", "p90_m", "n"}`` per
+        0.5 m bin (NaN where a bin is empty)."""
+        oz, oe = self._obstacles()
+        out = []
+        for lo, hi in zip(BIN_EDGES_M[:-1], BIN_EDGES_M[1:], strict=True):
+            m = (oz >= lo) & (oz < hi)
+            e = oe[m]
+            out.append(
+                {
+                    "lo_m": lo,
+                    "hi_m": hi,
+                    "mae_m": float(e.mean()) if e.size else float("nan"),
+                    "p90_m": float(np.percentile(e, 90)) if e.size else float("nan"),
+                    "n": int(e.size),
+                }
+            )
+        return out
+
+
+def evaluate(
+    model: Any,
+    left: np.ndarray,
+    depth: np.ndarray,
+    labels: np.ndarray,
+    *,
+    conversions: tuple[str, ...] = ("eq4", "geometric"),
+    progress: bool = False,
+    desc: str = "eval",
+) -> dict[str, DepthErrors]:
+    """Errors of ``model`` (a :class:`~hetnav.perception.depth.DepthModel`) per conversion on
+    left images ``left (N, h, w, 3) uint8`` against ``depth (N, H, W)`` metres with
+    ``labels (N, H, W)``; the prediction is made at ``(H, W)``."""
+    import cv2
+    from tqdm import tqdm
+
+    from hetnav.types import Label
+
+    out = {c: DepthErrors() for c in conversions}
+    h, w = depth.shape[1:]
+    for i in tqdm(range(len(left)), desc=desc, disable=not progress):
+        d = model.disparity(left[i : i + 1])[0]
+        d = cv2.resize(d, (w, h), interpolation=cv2.INTER_LINEAR)
+        obstacle = labels[i] == int(Label.OBSTACLE)
+        for c in conversions:
+            out[c].add(model.to_depth(d, c), depth[i], obstacle)
+    return out
+
+
+def bins_table(bins: list[dict[str, Any]]) -> str:
+    rows = [
+        "| true depth [m] | pixels | mean abs error [m] | p90 abs error [m] |",
+        "|---|---:|---:|---:|",
+    ]
+    for b in bins:
+        rows.append(
+            f"| {b['lo_m']:.1f}-{b['hi_m']:.1f} | {b['n']} | {b['mae_m']:.3f} | {b['p90_m']:.3f} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+def draw_error_curve(curves: dict[str, list[dict[str, Any]]], path: str | Path) -> Path:
+    """Mean and 90th-percentile absolute error versus true distance (the paper's Fig. 7),
+    one pair of lines per entry of ``curves``."""
+    from hetnav.report.plotting import plt, save_figure
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, bins in curves.items():
+        x = [(b["lo_m"] + b["hi_m"]) / 2 for b in bins]
+        line = ax.plot(x, [b["mae_m"] for b in bins], "o-", label=f"{name}: mean")[0]
+        ax.plot(x, [b["p90_m"] for b in bins], "s--", color=line.get_color(), label=f"{name}: p90")
+    ax.set_xlabel("true distance [m]")
+    ax.set_ylabel("absolute depth error [m]")
+    ax.set_title("Monodepth error versus distance, obstacle pixels")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+# -- hetnav eval depth ------------------------------------------------------------------------
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--data",
+        default=str(Path(".cache") / "stereo-data"),
+        metavar="DIR",
+        help="data set from 'hetnav data stereo'; its test and ood splits are rendered if "
+        "absent (default .cache/stereo-data)",
+    )
+    p.add_argument("--weights", metavar="FILE", help="weights (default: the shipped model)")
+    p.add_argument("--limit", type=int, help="evaluate the first N pairs of each split only")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument(
+        "--figure",
+        metavar="PNG",
+        help="plot error versus distance on obstacle pixels (the paper's Fig. 7)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace):
+    import torch
+
+    from hetnav.bench.common import BenchResult, Row
+    from hetnav.config import DepthDataConfig
+    from hetnav.errors import UsageError
+    from hetnav.perception.datasets import default_workers
+    from hetnav.perception.depth import PAPER_EQ7, DepthModel
+    from hetnav.perception.stereo_data import build_stereo, load_stereo, read_stereo_manifest
+
+    if args.limit is not None and args.limit < 1:
+        raise UsageError(f"--limit must be >= 1, got {args.limit}")
+    if args.threads < 1:
+        raise UsageError(f"--threads must be >= 1, got {args.threads}")
+    if args.figure and Path(args.figure).suffix.lower() != ".png":
+        raise UsageError(f"--figure {args.figure}: must end in .png")
+    torch.set_num_threads(args.threads)
+    model = DepthModel.load(args.weights)
+    data = Path(args.data)
+    have = read_stereo_manifest(data)["splits"] if (data / "manifest.json").is_file() else {}
+    if not {"test", "ood"} <= set(have):
+        m = read_stereo_manifest(data) if have else None
+        cfg = DepthDataConfig(**m["config"]) if m else DepthDataConfig()
+        print(f"{data}: rendering the test and ood splits first")
+        build_stereo(
+            data,
+            cfg,
+            splits=("test", "ood"),
+            workers=default_workers(),
+            progress=not args.no_progress,
+        )
+    res = BenchResult("depth")
+    c = model.calibration
+    default = model.conversion
+    curves: dict[str, list[dict[str, Any]]] = {}
+    for split, prefix in (("test", ""), ("ood", "ood_")):
+        s = load_stereo(data, split, truth=True, limit=args.limit, progress=not args.no_progress)
+        assert s.depth is not None and s.labels is not None
+        errs = evaluate(
+            model,
+            s.left,
+            s.depth,
+            s.labels,
+            conversions=("eq4", "geometric") if c else ("geometric",),
+            progress=not args.no_progress,
+            desc=f"eval {split}",
+        )
+        test = split == "test"
+        head = errs[default].figures()
+        bins = errs[default].bins()
+        curves[f"{split} ({default})"] = bins
+        res.figures.update({f"{prefix}{k}": v for k, v in head.items()})
+        res.figures[f"{prefix}bins"] = bins
+        for conv, e in errs.items():
+            for k, v in e.figures().items():
+                if k in ("abs_rel", "delta1", "rmse_m", "obstacle_mae_1m"):
+                    res.figures[f"{prefix}{k}_{conv}"] = v
+        res.rows += [
+            Row(
+                f"{split}: abs rel (<= 6 m)", head["abs_rel"], "", ABS_REL_TARGET if test else None
+            ),
+            Row(
+                f"{split}: delta < 1.25",
+                head["delta1"],
+                "",
+                DELTA1_TARGET if test else None,
+                lower_is_better=False,
+            ),
+            Row(f"{split}: RMSE", head["rmse_m"], "m"),
+            Row(
+                f"{split}: obstacle mean abs error at 1 m",
+                head["obstacle_mae_1m"],
+                "m",
+                MAE_1M_TARGET if test else None,
+                note=f"{int(head['obstacle_pixels_1m'])} px in 0.75-1.25 m",
+            ),
+        ]
+        for conv, e in errs.items():
+            f = e.figures()
+            res.rows.append(
+                Row(
+                    f"{split}: abs rel, {conv} conversion",
+                    f["abs_rel"],
+                    "",
+                    note=f"delta1 {f['delta1']:.4f}, RMSE {f['rmse_m']:.3f} m",
+                )
+            )
+        res.notes.append(
+            f"{split}: {int(head['images'])} pairs of {data}, {int(head['pixels'])} pixels "
+            f"within 6 m; error versus distance on obstacle pixels ({default} conversion):\n\n"
+            + bins_table(bins)
+        )
+    if c:
+        for i, k in enumerate(("b1", "b2", "b3", "b4")):
+            res.figures[f"fit_{k}"] = c[k]
+            res.figures[f"paper_{k}"] = PAPER_EQ7[i]
+        res.notes.append(
+            f"Eq. 4 fitted on the {c['fit_split']} split ({c['fit_pixels']} pixels within "
+            f"{c['fit_max_depth_m']} m): Z = {c['b1']:.5g} / ({c['b2']:.4g} D + {c['b3']:.4g}) "
+            f"+ {c['b4']:.4g}, D (fraction of width) clamped to [{c['d_min']:.4g}, "
+            f"{c['d_max']:.4g}]; the paper's Eq. 7: Z = 0.05625 / (0.5971 D + 0.000219) - 0.7293 "
+            f"(its D in its own units). Geometric: Z = {model.focal_ratio:.4g} * "
+            f"{model.baseline_m} / D. Default conversion (lower val abs rel): {default}."
+        )
+    res.figures["conversion"] = default
+    res.notes.append(
+        f"weights: {model.source}; Monodepth2 stereo on KITTI: abs rel 0.109, delta1 0.864"
+    )
+    if args.figure:
+        res.notes.append(f"figure: {draw_error_curve(curves, args.figure)}")
+    return res
