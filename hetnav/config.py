@@ -577,7 +577,7 @@ class DepthTrainConfig:
     """
 
     model: DepthModelConfig = field(default_factory=DepthModelConfig)
-    steps: int = 2500  # about 50 min at 256x128 on 2 shared CPU cores (bf16)
+    steps: int = 5000  # about 45 min at 256x128 on one shared CPU core (bf16)
     batch_size: int = 8
     lr: float = 1e-3  # Adam, warm-up then cosine decay
     weight_decay: float = 0.0
@@ -590,7 +590,7 @@ class DepthTrainConfig:
     hflip: bool = True  # swap and mirror the pair (Godard's flip augmentation)
     bf16: bool = True  # autocast to bfloat16 where the CPU has native support (AMX/AVX-512)
     seed: int = 0
-    threads: int = 2  # torch CPU threads
+    threads: int = 1  # torch CPU threads; 1 is far faster when other jobs share the 2 cores
     checkpoint_every: int = 100  # steps between resumable checkpoints
     val_every: int = 500  # steps between validation passes (photometric loss, no depth)
 

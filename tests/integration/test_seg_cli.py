@@ -89,7 +89,13 @@ def test_bench_perception_json_figures(tmp_path, capsys):
     assert rc == 0 and "segmentation 512x256" in out
     fig = json.loads(js.read_text())
     assert fig["seg_512x256_ms"] > 0 and fig["seg_256x128_ms"] > 0
-    assert fig["depth_512x256_ms"] is None and fig["depth_256x128_ms"] is None
+    from hetnav.perception.depth import default_weights_path
+
+    if default_weights_path().is_file():
+        assert fig["depth_512x256_ms"] > 0 and fig["depth_256x128_ms"] > 0
+        assert fig["depth_net_512x256_ms"] > 0
+    else:
+        assert fig["depth_512x256_ms"] is None and fig["depth_256x128_ms"] is None
 
 
 @pytest.mark.train

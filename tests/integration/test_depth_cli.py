@@ -1,0 +1,121 @@
+"""``hetnav data stereo``, ``hetnav train depth``, ``hetnav eval depth`` on a tiny data set:
+outputs, determinism, JSON figures, the checkpoint's records and one-line errors."""
+
+import json
+
+import pytest
+
+from hetnav.cli import main
+
+TINY = ["--n-corridor", "2", "--n-people", "1", "--n-chairs", "1", "--n-val", "2"]
+TINY += ["--n-test", "2", "--n-ood", "1", "--no-progress"]
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+@pytest.fixture(scope="module")
+def tiny_stereo(tmp_path_factory):
+    root = tmp_path_factory.mktemp("stereo") / "data"
+    assert main(["data", "stereo", "--out", str(root), "--workers", "2", *TINY]) == 0
+    return root
+
+
+def test_data_stereo_writes_a_deterministic_manifest(tiny_stereo, tmp_path, capsys):
+    m = json.loads((tiny_stereo / "manifest.json").read_text())
+    assert {s: len(v) for s, v in m["splits"].items()} == {
+        "train": 4,
+        "val": 2,
+        "test": 2,
+        "ood": 1,
+    }
+    assert [r["group"] for r in m["splits"]["train"]] == [
+        "corridor",
+        "corridor",
+        "people",
+        "chairs",
+    ]
+    assert m["camera"]["baseline_m"] == 0.12 and m["camera"]["focal_px_input"] == pytest.approx(128)
+    rec = m["splits"]["train"][2]
+    assert {o["kind"] for o in rec["added_obstacles"]} == {"person"}
+    assert set(rec["files"]) == {"left", "right", "depth", "label"}
+    assert (tiny_stereo / rec["files"]["depth"]).read_bytes()[:4] == b"\x89PNG"
+    again = tmp_path / "again"
+    rc, out, _ = run(capsys, "data", "stereo", "--out", str(again), "--workers", "1", *TINY)
+    assert rc == 0 and "train 4, val 2, test 2, ood 1 pairs" in out
+    assert (again / "manifest.json").read_bytes() == (tiny_stereo / "manifest.json").read_bytes()
+
+
+@pytest.mark.train
+def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, capsys):
+    toml = tmp_path / "t.toml"
+    toml.write_text(
+        "batch_size = 2\nthreads = 1\ncheckpoint_every = 1\n"
+        "[model]\nencoder = [4, 8, 8, 8, 8]\ndecoder = [8, 8, 8, 4, 4]\n"
+    )
+    out = tmp_path / "run"
+    export = tmp_path / "exported" / "d.pt"
+    argv = ["train", "depth", "--data", str(tiny_stereo), "--out", str(out), "--config", str(toml)]
+    argv += ["--steps", "2", "--no-progress"]
+    rc, text, _ = run(capsys, *argv, "--export", str(export))
+    assert rc == 0 and "fit (Eq. 4" in text and "training time" in text
+    assert export.read_bytes() == (out / "depth.pt").read_bytes()
+    from hetnav.perception.depth import DepthModel
+
+    meta = DepthModel.load(export).checkpoint_meta
+    assert meta["input_size"] == [256, 128] and meta["camera"]["baseline_m"] == 0.12
+    assert meta["camera"]["focal_px_input"] == pytest.approx(128)
+    assert meta["train_config"]["steps"] == 2 and len(meta["data_manifest_sha256"]) == 64
+    assert set(meta["calibration"]) >= {"b1", "b2", "b3", "b4", "d_min", "d_max", "conversion"}
+    rc, _, err = run(capsys, *argv)
+    assert rc == 2 and "checkpoint is already there" in err
+    rc, _, _ = run(capsys, *argv, "--resume")
+    assert rc == 0
+
+    js = tmp_path / "e.json"
+    rc, text, _ = run(
+        capsys,
+        "eval",
+        "depth",
+        "--data",
+        str(tiny_stereo),
+        "--weights",
+        str(export),
+        "--json",
+        str(js),
+        "--out",
+        str(tmp_path / "rep"),
+        "--figure",
+        str(tmp_path / "fig7.png"),
+        "--no-progress",
+    )
+    assert rc == 0 and "test: abs rel" in text and "mean abs error [m]" in text
+    fig = json.loads(js.read_text())
+    for key in ("abs_rel", "delta1", "rmse_m", "obstacle_mae_1m", "fit_b1", "fit_b4"):
+        assert key in fig
+    assert [b["lo_m"] for b in fig["bins"]] == [0.5 + 0.5 * i for i in range(11)]
+    assert set(fig["bins"][0]) == {"lo_m", "hi_m", "mae_m", "p90_m", "n"}
+    assert (tmp_path / "fig7.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["eval", "depth", "--weights", "{tmp}/missing.pt"], "missing.pt: model weights not found"),
+        (["data", "stereo", "--out", "{tmp}/afile"], "afile: --out exists and is not a folder"),
+        (["data", "stereo", "--out", "{tmp}/full"], "holds no hetnav-stereo-dataset manifest"),
+        (["train", "depth", "--data", "{tmp}/full"], "full: not a stereo data set"),
+        (["data", "stereo", "--out", "{tmp}/d", "--splits", "nope"], "unknown split 'nope'"),
+        (["eval", "depth", "--limit", "0"], "--limit must be >= 1"),
+    ],
+)
+def test_one_line_errors(argv, message, tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "other.txt").write_text("x")
+    rc, _, err = run(capsys, *(a.replace("{tmp}", str(tmp_path)) for a in argv))
+    assert rc == 2
+    assert message in err and err.count("\n") == 1
