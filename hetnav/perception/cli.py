@@ -50,150 +50,183 @@ def _pos_int(text: str) -> int:
     return v
 
 
-# -- hetnav data seg --------------------------------------------------------------------------
-def _data_seg_args(p: argparse.ArgumentParser) -> None:
-    from hetnav.config import SegDataConfig
+# -- hetnav data NAME ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _DataSet:
+    """A data set command: its config class (in :mod:`hetnav.config`), the ``n_*`` counts it
+    takes on the command line, where it lands by default, its
+    :class:`~hetnav.perception.datasets.DatasetKind` (``module:NAME``) and what it counts."""
 
-    d = SegDataConfig()
-    p.add_argument(
-        "--out", default=str(DEFAULT_SEG_DATA), metavar="DIR", help=f"(default {DEFAULT_SEG_DATA})"
-    )
-    p.add_argument("--config", metavar="TOML", help="SegDataConfig keys (n_train, seed, ...)")
-    for split in ("train", "val", "test", "ood"):
+    config: str
+    counts: tuple[tuple[str, str], ...]  # (name, help) of each --n-NAME
+    default_out: Path
+    kind: str
+    unit: str
+
+    def config_class(self):
+        import hetnav.config
+
+        return getattr(hetnav.config, self.config)
+
+    def add_arguments(self, p: argparse.ArgumentParser) -> None:
+        d = self.config_class()()
         p.add_argument(
-            f"--n-{split}",
-            type=_nonneg_int,
-            metavar="N",
-            help=f"{split} images (default {getattr(d, 'n_' + split)})",
+            "--out",
+            default=str(self.default_out),
+            metavar="DIR",
+            help=f"(default {self.default_out})",
         )
-    p.add_argument("--seed", type=_nonneg_int, help=f"data set seed (default {d.seed})")
+        keys = ", ".join(f"n_{n}" for n, _ in self.counts[:1])
+        p.add_argument("--config", metavar="TOML", help=f"{self.config} keys ({keys}, seed, ...)")
+        for name, what in self.counts:
+            p.add_argument(
+                f"--n-{name}",
+                type=_nonneg_int,
+                metavar="N",
+                help=f"{what} (default {getattr(d, 'n_' + name)})",
+            )
+        p.add_argument("--seed", type=_nonneg_int, help=f"data set seed (default {d.seed})")
+        p.add_argument(
+            "--splits",
+            default="train,val,test,ood",
+            help="comma-separated splits to render (default all)",
+        )
+        p.add_argument(
+            "--workers", type=_pos_int, help="rendering processes (default: CPUs, max 2)"
+        )
+        p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    def config_of(self, args: argparse.Namespace):
+        """The config of ``--config`` overridden by the command-line options."""
+        from hetnav.config import load_toml
+
+        cls = self.config_class()
+        cfg = load_toml(args.config, cls) if args.config else cls()
+        over = {f"n_{n}": getattr(args, f"n_{n}") for n, _ in self.counts}
+        over["seed"] = args.seed
+        over = {k: v for k, v in over.items() if v is not None}
+        return dataclasses.replace(cfg, **over) if over else cfg
+
+    def run(self, args: argparse.Namespace) -> int:
+        import importlib
+        import time
+
+        from hetnav.perception.datasets import build, default_workers, manifest_hash
+
+        mod, name = self.kind.split(":")
+        kind = getattr(importlib.import_module(mod), name)
+        cfg = self.config_of(args)
+        splits = tuple(s.strip() for s in args.splits.split(",") if s.strip())
+        t0 = time.perf_counter()
+        m = build(
+            args.out,
+            cfg,
+            kind,
+            splits=splits,
+            workers=args.workers or default_workers(),
+            progress=not args.no_progress,
+        )
+        sizes = ", ".join(f"{s} {len(v)}" for s, v in m["splits"].items())
+        print(
+            f"{args.out}: {sizes} {self.unit}; manifest sha256 {manifest_hash(args.out)[:16]} "
+            f"({time.perf_counter() - t0:.0f} s)"
+        )
+        return 0
+
+    def command(self, help_: str) -> Command:
+        return Command(help_, self.add_arguments, self.run)
+
+
+SEG_DATA = _DataSet(
+    "SegDataConfig",
+    tuple((s, f"{s} images") for s in ("train", "val", "test", "ood")),
+    DEFAULT_SEG_DATA,
+    "hetnav.perception.datasets:SEG",
+    "images",
+)
+STEREO_DATA = _DataSet(
+    "DepthDataConfig",
+    (
+        *((g, f"train pairs of {g} scenes") for g in ("corridor", "people", "chairs")),
+        *((s, f"{s} pairs") for s in ("val", "test", "ood")),
+    ),
+    DEFAULT_STEREO_DATA,
+    "hetnav.perception.stereo_data:STEREO",
+    "pairs",
+)
+
+
+# -- hetnav train NAME -----------------------------------------------------------------------
+def _train_common_args(
+    p: argparse.ArgumentParser, data: _DataSet, run_default: Path, config_keys: str, export: str
+) -> None:
+    """The options every training command has: data, run folder, config, resume, export."""
+    cmd = data.kind.split(":")[1].lower()
     p.add_argument(
-        "--splits",
-        default="train,val,test,ood",
-        help="comma-separated splits to render (default all)",
+        "--data",
+        default=str(data.default_out),
+        metavar="DIR",
+        help=f"data set from 'hetnav data {cmd}' (default {data.default_out}; rendered if absent)",
     )
-    p.add_argument("--workers", type=_pos_int, help="rendering processes (default: CPUs, max 2)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-
-
-def seg_data_config(args: argparse.Namespace):
-    """The :class:`SegDataConfig` of ``--config`` overridden by the command-line options."""
-    from hetnav.config import SegDataConfig, load_toml
-
-    cfg = load_toml(args.config, SegDataConfig) if args.config else SegDataConfig()
-    over = {f"n_{s}": getattr(args, f"n_{s}") for s in ("train", "val", "test", "ood")}
-    over["seed"] = args.seed
-    over = {k: v for k, v in over.items() if v is not None}
-    return dataclasses.replace(cfg, **over) if over else cfg
-
-
-def _data_seg_run(args: argparse.Namespace) -> int:
-    import time
-
-    from hetnav.perception.datasets import build_dataset, default_workers, manifest_hash
-
-    cfg = seg_data_config(args)
-    splits = tuple(s.strip() for s in args.splits.split(",") if s.strip())
-    t0 = time.perf_counter()
-    m = build_dataset(
-        args.out,
-        cfg,
-        splits=splits,
-        workers=args.workers or default_workers(),
-        progress=not args.no_progress,
-    )
-    sizes = ", ".join(f"{s} {len(v)}" for s, v in m["splits"].items())
-    print(
-        f"{args.out}: {sizes} images; manifest sha256 {manifest_hash(args.out)[:16]} "
-        f"({time.perf_counter() - t0:.0f} s)"
-    )
-    return 0
-
-
-# -- hetnav data stereo -----------------------------------------------------------------------
-_STEREO_COUNTS = ("corridor", "people", "chairs", "val", "test", "ood")
-
-
-def _data_stereo_args(p: argparse.ArgumentParser) -> None:
-    from hetnav.config import DepthDataConfig
-
-    d = DepthDataConfig()
     p.add_argument(
         "--out",
-        default=str(DEFAULT_STEREO_DATA),
+        default=str(run_default),
         metavar="DIR",
-        help=f"(default {DEFAULT_STEREO_DATA})",
+        help=f"run folder: checkpoints, weights, options, log (default {run_default})",
     )
-    p.add_argument("--config", metavar="TOML", help="DepthDataConfig keys (n_corridor, seed, ...)")
-    for name in _STEREO_COUNTS:
-        where = "train pairs of" if name in ("corridor", "people", "chairs") else "pairs in"
-        p.add_argument(
-            f"--n-{name}",
-            type=_nonneg_int,
-            metavar="N",
-            help=f"{where} {name} (default {getattr(d, 'n_' + name)})",
-        )
-    p.add_argument("--seed", type=_nonneg_int, help=f"data set seed (default {d.seed})")
+    p.add_argument("--config", metavar="TOML", help=f"{config_keys} keys")
     p.add_argument(
-        "--splits", default="train,val,test,ood", help="comma-separated splits (default all)"
+        "--resume",
+        action="store_true",
+        help="continue from the run folder's last checkpoint (same options)",
     )
-    p.add_argument("--workers", type=_pos_int, help="rendering processes (default: CPUs, max 2)")
+    p.add_argument(
+        "--export", metavar="FILE", help=f"also copy the trained weights to FILE (e.g. {export})"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-def stereo_data_config(args: argparse.Namespace):
-    """The :class:`DepthDataConfig` of ``--config`` overridden by the command-line options."""
-    from hetnav.config import DepthDataConfig, load_toml
+def _train_config(args: argparse.Namespace, cls_name: str, over: dict):
+    """The ``cls_name`` of ``--config`` with the command-line options ``over`` (None: unset)."""
+    import hetnav.config
+    from hetnav.config import load_toml
 
-    cfg = load_toml(args.config, DepthDataConfig) if args.config else DepthDataConfig()
-    over = {f"n_{s}": getattr(args, f"n_{s}") for s in _STEREO_COUNTS}
-    over["seed"] = args.seed
+    cls = getattr(hetnav.config, cls_name)
+    cfg = load_toml(args.config, cls) if args.config else cls()
     over = {k: v for k, v in over.items() if v is not None}
     return dataclasses.replace(cfg, **over) if over else cfg
 
 
-def _data_stereo_run(args: argparse.Namespace) -> int:
-    import time
+def _ensure_data(args: argparse.Namespace, data_set: _DataSet, what: str) -> Path:
+    """``--data``, rendered (train and val splits, default config) if absent."""
+    import importlib
 
-    from hetnav.perception.datasets import default_workers, manifest_hash
-    from hetnav.perception.stereo_data import build_stereo
+    from hetnav.perception.datasets import build, default_workers
 
-    cfg = stereo_data_config(args)
-    splits = tuple(s.strip() for s in args.splits.split(",") if s.strip())
-    t0 = time.perf_counter()
-    m = build_stereo(
-        args.out,
-        cfg,
-        splits=splits,
-        workers=args.workers or default_workers(),
-        progress=not args.no_progress,
-    )
-    sizes = ", ".join(f"{s} {len(v)}" for s, v in m["splits"].items())
-    print(
-        f"{args.out}: {sizes} pairs; manifest sha256 {manifest_hash(args.out)[:16]} "
-        f"({time.perf_counter() - t0:.0f} s)"
-    )
-    return 0
+    data = Path(args.data)
+    if not (data / "manifest.json").is_file():
+        if data.exists() and (not data.is_dir() or any(data.iterdir())):
+            raise UsageError(f"{data}: not a {what} data set (no manifest.json)")
+        print(f"{data}: no data set yet; rendering the default one first")
+        mod, name = data_set.kind.split(":")
+        build(
+            data,
+            data_set.config_class()(),
+            getattr(importlib.import_module(mod), name),
+            splits=("train", "val"),
+            workers=default_workers(),
+            progress=not args.no_progress,
+        )
+    return data
 
 
-# -- hetnav train seg -------------------------------------------------------------------------
 def _train_seg_args(p: argparse.ArgumentParser) -> None:
     from hetnav.config import SegTrainConfig
 
     d = SegTrainConfig()
-    p.add_argument(
-        "--data",
-        default=str(DEFAULT_SEG_DATA),
-        metavar="DIR",
-        help=f"data set from 'hetnav data seg' (default {DEFAULT_SEG_DATA}; rendered if absent)",
+    _train_common_args(
+        p, SEG_DATA, DEFAULT_SEG_RUN, "SegTrainConfig ([student], lr, ...)", "hetnav/assets/seg/..."
     )
-    p.add_argument(
-        "--out",
-        default=str(DEFAULT_SEG_RUN),
-        metavar="DIR",
-        help=f"run folder: checkpoints, weights, options, log (default {DEFAULT_SEG_RUN})",
-    )
-    p.add_argument("--config", metavar="TOML", help="SegTrainConfig keys ([student], lr, ...)")
     p.add_argument(
         "--stage",
         choices=("both", "teacher", "student"),
@@ -203,45 +236,21 @@ def _train_seg_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teacher-steps", type=_nonneg_int, help=f"default {d.teacher_steps}")
     p.add_argument("--student-steps", type=_nonneg_int, help=f"default {d.student_steps}")
     p.add_argument("--seed", type=_nonneg_int, help=f"default {d.seed}")
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue from the run folder's last checkpoint (same options)",
-    )
-    p.add_argument(
-        "--export",
-        metavar="FILE",
-        help="also copy the trained student's weights to FILE (e.g. hetnav/assets/seg/...)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-
-
-def seg_train_config(args: argparse.Namespace):
-    from hetnav.config import SegTrainConfig, load_toml
-
-    cfg = load_toml(args.config, SegTrainConfig) if args.config else SegTrainConfig()
-    over = {
-        "teacher_steps": args.teacher_steps,
-        "student_steps": args.student_steps,
-        "seed": args.seed,
-    }
-    over = {k: v for k, v in over.items() if v is not None}
-    return dataclasses.replace(cfg, **over) if over else cfg
 
 
 def _train_seg_run(args: argparse.Namespace) -> int:
-    from hetnav.perception.datasets import build_dataset, default_workers
     from hetnav.perception.train_seg import train
 
-    cfg = seg_train_config(args)
-    data = Path(args.data)
-    if not (data / "manifest.json").is_file():
-        if data.exists() and (not data.is_dir() or any(data.iterdir())):
-            raise UsageError(f"{data}: not a segmentation data set (no manifest.json)")
-        print(f"{data}: no data set yet; rendering the default one first")
-        build_dataset(
-            data, splits=("train", "val"), workers=default_workers(), progress=not args.no_progress
-        )
+    cfg = _train_config(
+        args,
+        "SegTrainConfig",
+        {
+            "teacher_steps": args.teacher_steps,
+            "student_steps": args.student_steps,
+            "seed": args.seed,
+        },
+    )
+    data = _ensure_data(args, SEG_DATA, "segmentation")
     summary = train(
         data,
         args.out,
@@ -256,70 +265,29 @@ def _train_seg_run(args: argparse.Namespace) -> int:
     return 0
 
 
-# -- hetnav train depth -----------------------------------------------------------------------
 def _train_depth_args(p: argparse.ArgumentParser) -> None:
     from hetnav.config import DepthTrainConfig
 
     d = DepthTrainConfig()
-    p.add_argument(
-        "--data",
-        default=str(DEFAULT_STEREO_DATA),
-        metavar="DIR",
-        help=f"data set from 'hetnav data stereo' (default {DEFAULT_STEREO_DATA}; rendered if "
-        "absent)",
+    _train_common_args(
+        p,
+        STEREO_DATA,
+        DEFAULT_DEPTH_RUN,
+        "DepthTrainConfig ([model], lr, ...)",
+        "hetnav/assets/depth/monodepth.pt",
     )
-    p.add_argument(
-        "--out",
-        default=str(DEFAULT_DEPTH_RUN),
-        metavar="DIR",
-        help=f"run folder: checkpoints, weights, options, log (default {DEFAULT_DEPTH_RUN})",
-    )
-    p.add_argument("--config", metavar="TOML", help="DepthTrainConfig keys ([model], lr, ...)")
     p.add_argument("--steps", type=_nonneg_int, help=f"default {d.steps}")
     p.add_argument("--batch-size", type=_pos_int, help=f"default {d.batch_size}")
     p.add_argument("--seed", type=_nonneg_int, help=f"default {d.seed}")
     p.add_argument("--threads", type=_pos_int, help=f"torch CPU threads (default {d.threads})")
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue from the run folder's last checkpoint (same options)",
-    )
-    p.add_argument(
-        "--export",
-        metavar="FILE",
-        help="also copy the trained weights to FILE (e.g. hetnav/assets/depth/monodepth.pt)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-
-
-def depth_train_config(args: argparse.Namespace):
-    from hetnav.config import DepthTrainConfig, load_toml
-
-    cfg = load_toml(args.config, DepthTrainConfig) if args.config else DepthTrainConfig()
-    over = {
-        "steps": args.steps,
-        "batch_size": args.batch_size,
-        "seed": args.seed,
-        "threads": args.threads,
-    }
-    over = {k: v for k, v in over.items() if v is not None}
-    return dataclasses.replace(cfg, **over) if over else cfg
 
 
 def _train_depth_run(args: argparse.Namespace) -> int:
-    from hetnav.perception.datasets import default_workers
-    from hetnav.perception.stereo_data import build_stereo
     from hetnav.perception.train_depth import train_depth
 
-    cfg = depth_train_config(args)
-    data = Path(args.data)
-    if not (data / "manifest.json").is_file():
-        if data.exists() and (not data.is_dir() or any(data.iterdir())):
-            raise UsageError(f"{data}: not a stereo data set (no manifest.json)")
-        print(f"{data}: no data set yet; rendering the default one first")
-        build_stereo(
-            data, splits=("train", "val"), workers=default_workers(), progress=not args.no_progress
-        )
+    over = {"steps": args.steps, "batch_size": args.batch_size, "seed": args.seed}
+    cfg = _train_config(args, "DepthTrainConfig", {**over, "threads": args.threads})
+    data = _ensure_data(args, STEREO_DATA, "stereo")
     summary = train_depth(
         data, args.out, cfg, resume=args.resume, progress=not args.no_progress, export=args.export
     )
@@ -330,15 +298,11 @@ def _train_depth_run(args: argparse.Namespace) -> int:
 
 #: ``hetnav data NAME``
 DATA_COMMANDS: dict[str, Command] = {
-    "seg": Command(
-        "render the segmentation data set (train, val, test, out-of-distribution)",
-        _data_seg_args,
-        _data_seg_run,
+    "seg": SEG_DATA.command(
+        "render the segmentation data set (train, val, test, out-of-distribution)"
     ),
-    "stereo": Command(
-        "render the stereo data set of the depth model (train, val, test, out-of-distribution)",
-        _data_stereo_args,
-        _data_stereo_run,
+    "stereo": STEREO_DATA.command(
+        "render the stereo data set of the depth model (train, val, test, out-of-distribution)"
     ),
 }
 
