@@ -65,6 +65,7 @@ __all__ = [
     "build",
     "build_dataset",
     "centre_crop",
+    "ensure_splits",
     "load_split",
     "manifest_hash",
     "ood_world",
@@ -591,6 +592,25 @@ def build(
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(manifest_path)
     return manifest
+
+
+def ensure_splits(
+    root: str | Path,
+    kind: DatasetKind,
+    config_cls: type,
+    splits: tuple[str, ...],
+    *,
+    progress: bool,
+) -> None:
+    """Render those of ``splits`` that the data set in ``root`` lacks, with its own config
+    (the default one for a new folder)."""
+    root = Path(root)
+    have = read_manifest(root, kind)["splits"] if (root / "manifest.json").is_file() else {}
+    if set(splits) <= set(have):
+        return
+    cfg = config_cls(**read_manifest(root, kind)["config"]) if have else config_cls()
+    print(f"{root}: rendering the {' and '.join(splits)} splits first")
+    build(root, cfg, kind, splits=splits, workers=default_workers(), progress=progress)
 
 
 # -- reading ---------------------------------------------------------------------------------

@@ -202,32 +202,16 @@ def run(args: argparse.Namespace):
 
     from hetnav.bench.common import BenchResult, Row
     from hetnav.config import DepthDataConfig
-    from hetnav.errors import UsageError
-    from hetnav.perception.datasets import default_workers
+    from hetnav.perception.datasets import ensure_splits
     from hetnav.perception.depth import PAPER_EQ7, DepthModel
-    from hetnav.perception.stereo_data import build_stereo, load_stereo, read_stereo_manifest
+    from hetnav.perception.evaluate_seg import check_options
+    from hetnav.perception.stereo_data import STEREO, load_stereo
 
-    if args.limit is not None and args.limit < 1:
-        raise UsageError(f"--limit must be >= 1, got {args.limit}")
-    if args.threads < 1:
-        raise UsageError(f"--threads must be >= 1, got {args.threads}")
-    if args.figure and Path(args.figure).suffix.lower() != ".png":
-        raise UsageError(f"--figure {args.figure}: must end in .png")
+    check_options(args)
     torch.set_num_threads(args.threads)
     model = DepthModel.load(args.weights)
     data = Path(args.data)
-    have = read_stereo_manifest(data)["splits"] if (data / "manifest.json").is_file() else {}
-    if not {"test", "ood"} <= set(have):
-        m = read_stereo_manifest(data) if have else None
-        cfg = DepthDataConfig(**m["config"]) if m else DepthDataConfig()
-        print(f"{data}: rendering the test and ood splits first")
-        build_stereo(
-            data,
-            cfg,
-            splits=("test", "ood"),
-            workers=default_workers(),
-            progress=not args.no_progress,
-        )
+    ensure_splits(data, STEREO, DepthDataConfig, ("test", "ood"), progress=not args.no_progress)
     res = BenchResult("depth")
     c = model.calibration
     default = model.conversion

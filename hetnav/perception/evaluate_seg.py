@@ -32,6 +32,7 @@ __all__ = [
     "MIN_INSTANCE_PX",
     "SegScores",
     "add_arguments",
+    "check_options",
     "confusion_matrix",
     "evaluate",
     "instance_hits",
@@ -245,13 +246,9 @@ def draw_examples(segmenter: Any, rgb: np.ndarray, labels: np.ndarray, path: str
     return out
 
 
-def run(args: argparse.Namespace):
-    import torch
-
-    from hetnav.bench.common import BenchResult, Row
+def check_options(args: argparse.Namespace) -> None:
+    """One-line errors for the options every ``hetnav eval`` of a perception model has."""
     from hetnav.errors import UsageError
-    from hetnav.perception.datasets import build_dataset, default_workers, load_split, read_manifest
-    from hetnav.perception.segmentation import Segmenter
 
     if args.limit is not None and args.limit < 1:
         raise UsageError(f"--limit must be >= 1, got {args.limit}")
@@ -259,22 +256,21 @@ def run(args: argparse.Namespace):
         raise UsageError(f"--threads must be >= 1, got {args.threads}")
     if args.figure and Path(args.figure).suffix.lower() != ".png":
         raise UsageError(f"--figure {args.figure}: must end in .png")
+
+
+def run(args: argparse.Namespace):
+    import torch
+
+    from hetnav.bench.common import BenchResult, Row
+    from hetnav.config import SegDataConfig
+    from hetnav.perception.datasets import SEG, ensure_splits, load_split
+    from hetnav.perception.segmentation import Segmenter
+
+    check_options(args)
     torch.set_num_threads(args.threads)
     seg = Segmenter.load(args.weights)
     data = Path(args.data)
-    have = read_manifest(data)["splits"] if (data / "manifest.json").is_file() else {}
-    if not {"test", "ood"} <= set(have):
-        from hetnav.config import SegDataConfig
-
-        cfg = SegDataConfig(**read_manifest(data)["config"]) if have else SegDataConfig()
-        print(f"{data}: rendering the test and ood splits first")
-        build_dataset(
-            data,
-            cfg,
-            splits=("test", "ood"),
-            workers=default_workers(),
-            progress=not args.no_progress,
-        )
+    ensure_splits(data, SEG, SegDataConfig, ("test", "ood"), progress=not args.no_progress)
     res = BenchResult("seg")
     examples: list[tuple[np.ndarray, np.ndarray]] = []
     for split, prefix in (("test", ""), ("ood", "ood_")):
