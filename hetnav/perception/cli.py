@@ -88,7 +88,7 @@ def seg_data_config(args: argparse.Namespace):
 def _data_seg_run(args: argparse.Namespace) -> int:
     import time
 
-    from hetnav.perception.datasets import build_dataset, default_workers, manifest_hash
+    from hetnav.perception.datasets import SPLITS, build_dataset, default_workers, manifest_hash
 
     cfg = seg_data_config(args)
     splits = tuple(s.strip() for s in args.splits.split(",") if s.strip())
@@ -100,7 +100,8 @@ def _data_seg_run(args: argparse.Namespace) -> int:
         workers=args.workers or default_workers(),
         progress=not args.no_progress,
     )
-    sizes = ", ".join(f"{s} {len(v)}" for s, v in m["splits"].items())
+    # the canonical split order, whether the manifest was just written or read back (sorted)
+    sizes = ", ".join(f"{s} {len(m['splits'][s])}" for s in SPLITS if s in m["splits"])
     print(
         f"{args.out}: {sizes} images; manifest sha256 {manifest_hash(args.out)[:16]} "
         f"({time.perf_counter() - t0:.0f} s)"

@@ -147,6 +147,8 @@ def test_eval_command_writes_exactly_the_issue_figures(world, tmp_path, capsys):
     assert set(figures) == {
         "tracking_rmse_m",
         "tracking_rmse_deg",
+        "tracking_every_step_rmse_m",
+        "tracking_every_step_rmse_deg",
         "global_success_rate",
         "kidnap_success_rate",
         "intel_mean_error_m",
