@@ -70,8 +70,17 @@ class BenchResult:
         for r in self.rows:
             sense = "<=" if r.lower_is_better else ">="
             tgt = f"{sense} {r.target:g}" if r.target is not None else ""
-            lines.append(f"| {r.name} | {r.value:.4g} | {r.unit} | {tgt} | {r.status} | {r.note} |")
+            cells = (r.name, _fmt(r.value), r.unit, tgt, r.status, r.note)
+            lines.append("| " + " | ".join(cells) + " |")
         return head + "\n".join(lines) + "\n"
+
+
+def _fmt(value: float) -> str:
+    """A table cell: whole counts in full (22750, not 2.275e+04), other values to 4 digits."""
+    v = float(value)
+    if math.isfinite(v) and v == int(v) and abs(v) >= 1e4:
+        return str(int(v))
+    return f"{v:.4g}"
 
 
 def machine_info() -> dict[str, Any]:
