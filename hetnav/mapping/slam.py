@@ -31,6 +31,7 @@ import numpy as np
 
 from hetnav.config import InverseSensorModelConfig, SlamConfig
 from hetnav.geometry import se2_between, se2_compose, se2_inverse
+from hetnav.localization.resample import low_variance_indices
 from hetnav.mapping import scanmatch as sm
 from hetnav.mapping.logs import ScanLog
 from hetnav.mapping.raycast import integrate_scan
@@ -38,18 +39,7 @@ from hetnav.mapping.scanmatch import match_particles, scan_normals
 from hetnav.mapping.tilemap import TiledMaps
 from hetnav.types import LaserScan, OccupancyGrid, Pose2D, wrap_angle
 
-__all__ = ["RbpfSlam", "SlamResult", "map_from_scans", "run_slam", "systematic_resample"]
-
-
-def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Indices ``(N,)`` drawn by systematic (low-variance) resampling of ``weights (N,)``
-    (normalised here); one uniform draw from ``rng``."""
-    w = np.asarray(weights, dtype=np.float64)
-    n = w.size
-    c = np.cumsum(w / w.sum())
-    c[-1] = 1.0
-    u = (rng.random() + np.arange(n)) / n
-    return np.searchsorted(c, u, side="right").astype(np.int64)
+__all__ = ["RbpfSlam", "SlamResult", "map_from_scans", "run_slam"]
 
 
 @dataclass
@@ -300,7 +290,7 @@ class RbpfSlam:
         self.neff.append(neff)
         groups: list[np.ndarray]
         if neff < c.resample_threshold * n:
-            idx = systematic_resample(w, self.rng)
+            idx = low_variance_indices(w, n, self.rng)
             self.poses = self.poses[idx]
             self._node = self._node[idx]
             self.maps.resample(idx)

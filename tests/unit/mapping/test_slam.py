@@ -13,7 +13,7 @@ from scipy import ndimage
 from hetnav.config import OdometryNoiseConfig, SlamConfig
 from hetnav.geometry import se2_between
 from hetnav.mapping.metrics import ate_rmse, cell_agreement
-from hetnav.mapping.slam import RbpfSlam, run_slam, systematic_resample
+from hetnav.mapping.slam import RbpfSlam, run_slam
 from hetnav.mapping.synthetic import drive, room_segments, scan_at
 from hetnav.types import OccupancyGrid, Pose2D
 
@@ -41,22 +41,6 @@ def loop_poses(laps: float = 1.25, step_m: float = 0.1) -> np.ndarray:
     y = np.interp(s_q, s_acc, np.append(pts[:, 1], pts[0, 1]))
     th = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
     return np.stack([x, y, th], -1)
-
-
-def test_systematic_resampling() -> None:
-    rng = np.random.default_rng(3)
-    np.testing.assert_array_equal(systematic_resample(np.array([0, 0, 1.0, 0]), rng), [2] * 4)
-    # low variance: each particle is drawn floor or ceil of N w times, exactly N w here
-    w = np.array([1.0, 2.0, 3.0, 4.0, 0, 0, 0, 0, 0, 0])
-    counts = np.bincount(systematic_resample(w, rng), minlength=10)
-    np.testing.assert_array_equal(counts, [1, 2, 3, 4, 0, 0, 0, 0, 0, 0])
-    w = rng.random(30)
-    n_w = 30 * w / w.sum()
-    counts = np.bincount(systematic_resample(w, rng), minlength=30)
-    assert (counts >= np.floor(n_w) - 1e-9).all() and (counts <= np.ceil(n_w) + 1e-9).all()
-    a = systematic_resample(w, np.random.default_rng(7))
-    b = systematic_resample(w, np.random.default_rng(7))
-    np.testing.assert_array_equal(a, b)
 
 
 def test_the_matcher_pulls_a_pose_back() -> None:
