@@ -208,33 +208,31 @@ def _from_log(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from hetnav.mapping.explore import SIM_SLAM, explore_and_map, lidar_band
-    from hetnav.mapping.metrics import ate_rmse, cell_agreement
-    from hetnav.worldgen.groundtruth import occupancy_grid
+    from dataclasses import asdict
+
+    from hetnav.mapping.evaluate_sim import score_map
+    from hetnav.mapping.explore import SIM_SLAM, explore_and_map
     from hetnav.worldgen.spec import WorldSpec
 
     out = _out_yaml(args.output)
     cfg = _slam_config(args, SIM_SLAM)
     spec = WorldSpec.load(args.world)
     ex, res = explore_and_map(spec, slam_config=cfg, seed=args.seed, progress=not args.no_progress)
-    truth_grid = occupancy_grid(spec, res.grid.resolution, lidar_band())
-    agree, n_cells = cell_agreement(res.grid, truth_grid)
+    sc = score_map(spec, ex, res, cfg)
     figures = {
-        "ate_rmse_m": ate_rmse(res.poses, ex.truth),
-        "ate_rmse_unaligned_m": ate_rmse(res.poses, ex.truth, align=False),
-        "odometry_ate_rmse_m": ate_rmse(ex.log.odometry, ex.truth),
-        "cell_agreement": agree,
-        "cells_compared": n_cells,
+        **asdict(sc),
         "scans": len(ex.log),
         "updates": int(res.updated.sum()),
         "seconds": res.seconds,
     }
-    title = f"{spec.name}: ATE {figures['ate_rmse_m']:.3f} m, cells agree {100 * agree:.2f} %"
+    agree, n_cells = sc.cell_agreement, sc.cells_compared
+    title = f"{spec.name}: ATE {sc.ate_rmse_m:.3f} m, cells agree {100 * agree:.2f} % (aligned)"
     written = _write_outputs(out, res, {"SLAM": res.poses, "ground truth": ex.truth}, title)
     print(
         f"{spec.name}: {len(ex.log)} scans, {figures['updates']} updates, SLAM {res.seconds:.1f} s;"
-        f" ATE {figures['ate_rmse_m']:.4f} m (odometry {figures['odometry_ate_rmse_m']:.3f} m), "
-        f"cell agreement {100 * agree:.2f} % of {n_cells} cells"
+        f" ATE {sc.ate_rmse_m:.4f} m (odometry {sc.odometry_ate_rmse_m:.3f} m), "
+        f"cell agreement {100 * agree:.2f} % of {n_cells} cells aligned, "
+        f"{100 * sc.cell_agreement_world_frame:.2f} % in the world frame"
     )
     print("wrote " + ", ".join(str(p) for p in written))
     _write_json(args.json, figures)

@@ -22,13 +22,14 @@ agreement).
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hetnav.bench.common import BenchResult, Row
 
-__all__ = ["DEFAULT_WORLDS", "add_arguments", "run"]
+__all__ = ["DEFAULT_WORLDS", "MapScores", "add_arguments", "run", "score_map"]
 
 #: the canonical worlds scored by default (``worlds/README.md``)
 DEFAULT_WORLDS = ("office-3", "corridor-3")
@@ -61,15 +62,55 @@ def _world_path(name: str) -> Path:
     return _worlds_dir() / f"{name}.json"
 
 
+@dataclass(frozen=True)
+class MapScores:
+    """How a SLAM run in simulation did against ground truth (see the module's docstring)."""
+
+    ate_rmse_m: float  # over every scan, after rigid alignment
+    ate_rmse_unaligned_m: float
+    odometry_ate_rmse_m: float
+    cell_agreement: float  # the map moved by the ATE's alignment
+    cell_agreement_world_frame: float
+    cell_agreement_true_trajectory: float
+    cells_compared: int
+
+
+def score_map(spec, ex, res, config) -> MapScores:
+    """Score the SLAM result ``res`` of the exploration ``ex`` of world ``spec`` (SLAM run
+    with ``config``): trajectory errors and cell agreement with the LiDAR-plane ground truth."""
+    from hetnav.geometry import se2_compose
+    from hetnav.mapping.explore import lidar_band
+    from hetnav.mapping.metrics import ate_rmse, cell_agreement, rigid_alignment
+    from hetnav.mapping.slam import map_from_scans
+    from hetnav.worldgen.groundtruth import occupancy_grid
+
+    truth = occupancy_grid(spec, res.grid.resolution, lidar_band())
+    agree_world, n_cells = cell_agreement(res.grid, truth)
+    upd = np.flatnonzero(res.updated)
+    scans = [ex.log.scan(i) for i in upd]
+
+    def agreement(poses: np.ndarray) -> float:
+        grid = map_from_scans(scans, poses[upd], config, lidar_pose=ex.lidar_pose)
+        return cell_agreement(grid, truth)[0]
+
+    moved = se2_compose(rigid_alignment(res.poses, ex.truth), res.poses)
+    return MapScores(
+        ate_rmse_m=ate_rmse(res.poses, ex.truth),
+        ate_rmse_unaligned_m=ate_rmse(res.poses, ex.truth, align=False),
+        odometry_ate_rmse_m=ate_rmse(ex.log.odometry, ex.truth),
+        cell_agreement=agreement(moved),
+        cell_agreement_world_frame=agree_world,
+        cell_agreement_true_trajectory=agreement(ex.truth),
+        cells_compared=n_cells,
+    )
+
+
 def run(args: argparse.Namespace) -> BenchResult:
     from dataclasses import replace
 
     from hetnav.errors import UsageError
-    from hetnav.geometry import se2_compose
-    from hetnav.mapping.explore import SIM_SLAM, explore_and_map, lidar_band
-    from hetnav.mapping.metrics import ate_rmse, cell_agreement, rigid_alignment
-    from hetnav.mapping.slam import map_from_scans
-    from hetnav.worldgen.groundtruth import occupancy_grid
+    from hetnav.mapping.explore import SIM_SLAM, explore_and_map
+    from hetnav.mapping.metrics import ate_rmse
     from hetnav.worldgen.spec import WorldSpec
 
     if args.particles < 1:
@@ -82,30 +123,22 @@ def run(args: argparse.Namespace) -> BenchResult:
         ex, res = explore_and_map(
             spec, slam_config=cfg, seed=args.seed, progress=not args.no_progress
         )
-        truth = occupancy_grid(spec, res.grid.resolution, lidar_band())
-        agree, n_cells = cell_agreement(res.grid, truth)
-        ate = ate_rmse(res.poses, ex.truth)
+        sc = score_map(spec, ex, res, cfg)
+        ate, n_cells = sc.ate_rmse_m, sc.cells_compared
+        agree, agree_aligned = sc.cell_agreement_world_frame, sc.cell_agreement
+        agree_truth = sc.cell_agreement_true_trajectory
         ates.append(ate)
-        upd = np.flatnonzero(res.updated)
-        scans = [ex.log.scan(i) for i in upd]
-        aligned = se2_compose(rigid_alignment(res.poses, ex.truth), res.poses)
-        agree_aligned, _ = cell_agreement(
-            map_from_scans(scans, aligned[upd], cfg, lidar_pose=ex.lidar_pose), truth
-        )
         agrees.append(agree_aligned)
-        agree_truth, _ = cell_agreement(
-            map_from_scans(scans, ex.truth[upd], cfg, lidar_pose=ex.lidar_pose), truth
-        )
         key = spec.name
         result.rows += [
             Row(f"{key}: ATE RMSE", ate, "m", ATE_TARGET_M, note=f"{len(ex.log)} scans"),
-            Row(f"{key}:   unaligned", ate_rmse(res.poses, ex.truth, align=False), "m"),
+            Row(f"{key}:   unaligned", sc.ate_rmse_unaligned_m, "m"),
             Row(
                 f"{key}:   at the {int(res.updated.sum())} updates",
                 ate_rmse(res.poses[res.updated], ex.truth[res.updated]),
                 "m",
             ),
-            Row(f"{key}:   raw odometry", ate_rmse(ex.log.odometry, ex.truth), "m"),
+            Row(f"{key}:   raw odometry", sc.odometry_ate_rmse_m, "m"),
             Row(
                 f"{key}: cell agreement",
                 agree_aligned,

@@ -5,14 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from hetnav.geometry import se2_compose
-from hetnav.mapping.explore import SIM_SLAM, explore_and_map, lidar_band
-from hetnav.mapping.metrics import ate_rmse, cell_agreement, rigid_alignment
-from hetnav.mapping.slam import map_from_scans
-from hetnav.worldgen.groundtruth import occupancy_grid
+from hetnav.mapping.evaluate_sim import score_map
+from hetnav.mapping.explore import SIM_SLAM, explore_and_map
 from hetnav.worldgen.spec import WorldSpec
 
 WORLDS = Path(__file__).resolve().parents[2] / "worlds"
@@ -31,16 +27,10 @@ WORLDS = Path(__file__).resolve().parents[2] / "worlds"
 def test_canonical_world(name: str, min_world_frame: float) -> None:
     spec = WorldSpec.load(WORLDS / f"{name}.json")
     ex, res = explore_and_map(spec, seed=0)
-    assert ate_rmse(res.poses, ex.truth) <= 0.05
-    assert ate_rmse(res.poses, ex.truth) < 0.1 * ate_rmse(ex.log.odometry, ex.truth)
-    truth = occupancy_grid(spec, res.grid.resolution, lidar_band())
-    agree, n = cell_agreement(res.grid, truth)
-    assert n > 20_000
-    assert agree >= min_world_frame
+    sc = score_map(spec, ex, res, SIM_SLAM)
+    assert sc.ate_rmse_m <= 0.05
+    assert sc.ate_rmse_m < 0.1 * sc.odometry_ate_rmse_m
+    assert sc.cells_compared > 20_000
+    assert sc.cell_agreement_world_frame >= min_world_frame
     # the headline figure of ``hetnav eval mapping``: the map moved by the ATE's alignment
-    upd = np.flatnonzero(res.updated)
-    moved = se2_compose(rigid_alignment(res.poses, ex.truth), res.poses)
-    aligned = map_from_scans(
-        [ex.log.scan(i) for i in upd], moved[upd], SIM_SLAM, lidar_pose=ex.lidar_pose
-    )
-    assert cell_agreement(aligned, truth)[0] >= 0.98
+    assert sc.cell_agreement >= 0.98
