@@ -126,7 +126,8 @@ class _DataSet:
             workers=args.workers or default_workers(),
             progress=not args.no_progress,
         )
-        sizes = ", ".join(f"{s} {len(v)}" for s, v in m["splits"].items())
+        # the canonical split order, whether the manifest was just written or read back (sorted)
+        sizes = ", ".join(f"{s} {len(m['splits'][s])}" for s in kind.splits if s in m["splits"])
         print(
             f"{args.out}: {sizes} {self.unit}; manifest sha256 {manifest_hash(args.out)[:16]} "
             f"({time.perf_counter() - t0:.0f} s)"
