@@ -103,6 +103,18 @@ def test_shipped_weights_reach_the_accuracy_target_on_a_fixed_test_set(model, fi
 
 
 @pytestmark_shipped
+def test_shipped_weights_hold_their_measured_accuracy(model, fixed_test_set):
+    """The regression gate while the target is missed: what the shipped weights measure on
+    these pairs (abs rel 0.216, delta1 0.845), with a little room, so a worse retrain fails."""
+    left, depth, labels = fixed_test_set
+    f = evaluate(model, left, depth, labels, conversions=(model.conversion,))[
+        model.conversion
+    ].figures()
+    assert f["abs_rel"] <= 0.24, f
+    assert f["delta1"] >= 0.82, f
+
+
+@pytestmark_shipped
 def test_inference_is_deterministic_and_metric(model, fixed_test_set):
     img = np.ascontiguousarray(np.repeat(np.repeat(fixed_test_set[0][0], 2, 0), 2, 1))
     before = img.copy()
