@@ -165,9 +165,9 @@ def _train_common_args(
     cmd = data.kind.split(":")[1].lower()
     p.add_argument(
         "--data",
-        default=str(data.default_out),
         metavar="DIR",
-        help=f"data set from 'hetnav data {cmd}' (default {data.default_out}; rendered if absent)",
+        help=f"data set from 'hetnav data {cmd}' (default {data.default_out}, rendered there "
+        "if absent; a DIR given here must hold one)",
     )
     p.add_argument(
         "--out",
@@ -199,15 +199,23 @@ def _train_config(args: argparse.Namespace, cls_name: str, over: dict):
 
 
 def _ensure_data(args: argparse.Namespace, data_set: _DataSet, what: str) -> Path:
-    """``--data``, rendered (train and val splits, default config) if absent."""
+    """``--data``; the default folder is rendered (train and val splits, default config) if
+    absent, a folder named on the command line must hold a data set (a typo must not start
+    an hour of rendering)."""
     import importlib
 
     from hetnav.perception.datasets import build, default_workers
 
-    data = Path(args.data)
+    data = Path(args.data) if args.data is not None else Path(data_set.default_out)
     if not (data / "manifest.json").is_file():
         if data.exists() and (not data.is_dir() or any(data.iterdir())):
             raise UsageError(f"{data}: not a {what} data set (no manifest.json)")
+        if args.data is not None:
+            cmd = data_set.kind.split(":")[1].lower()
+            raise UsageError(
+                f"{data}: no {what} data set there (render one with "
+                f"'hetnav data {cmd} --out {data}', or leave --data out for the default)"
+            )
         print(f"{data}: no data set yet; rendering the default one first")
         mod, name = data_set.kind.split(":")
         build(

@@ -108,6 +108,7 @@ def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, caps
         (["data", "stereo", "--out", "{tmp}/afile"], "afile: --out exists and is not a folder"),
         (["data", "stereo", "--out", "{tmp}/full"], "holds no hetnav-stereo-dataset manifest"),
         (["train", "depth", "--data", "{tmp}/full"], "full: not a stereo data set"),
+        (["train", "depth", "--data", "{tmp}/typo"], "typo: no stereo data set there"),
         (["data", "stereo", "--out", "{tmp}/d", "--splits", "nope"], "unknown split 'nope'"),
         (["eval", "depth", "--limit", "0"], "--limit must be >= 1"),
     ],

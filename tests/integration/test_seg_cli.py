@@ -129,6 +129,7 @@ def test_train_seg_from_the_command_line(tiny_data, tmp_path, capsys):
         (["data", "seg", "--out", "{tmp}/afile"], "afile: --out exists and is not a folder"),
         (["data", "seg", "--out", "{tmp}/full"], "holds no hetnav-seg-dataset manifest"),
         (["train", "seg", "--data", "{tmp}/full"], "full: not a segmentation data set"),
+        (["train", "seg", "--data", "{tmp}/typo"], "typo: no segmentation data set there"),
         (["data", "seg", "--out", "{tmp}/d", "--splits", "nope"], "unknown split 'nope'"),
     ],
 )
