@@ -42,6 +42,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -81,6 +82,36 @@ def beam_bins(lidar: LidarConfig, bearing: np.ndarray) -> np.ndarray:
     return np.mod(k, lidar.beams) if lidar.fov_deg >= 360.0 else k
 
 
+@numba.njit(cache=True)
+def _bin_surfaces(r, b, dz, starts, ends, layer_m, first_m):
+    """Per beam bin ``starts[k]:ends[k]`` of points sorted by bin, then range: the smallest
+    height offset ``dz``, and of the points within ``layer_m`` of it the median range of
+    those within ``first_m`` of the nearest and the median bearing (:func:`virtual_scan`)."""
+    n = len(starts)
+    ranges = np.empty(n)
+    bear = np.empty(n)
+    best = np.empty(n)
+    for k in range(n):
+        a, e = starts[k], ends[k]
+        lim = dz[a:e].min()
+        best[k] = lim
+        lim += layer_m
+        rr = np.empty(e - a)
+        bb = np.empty(e - a)
+        c = 0
+        for i in range(a, e):
+            if dz[i] <= lim:
+                rr[c] = r[i]
+                bb[c] = b[i]
+                c += 1
+        j = 0
+        while j < c and rr[j] <= rr[0] + first_m:  # sorted: the first surface is a prefix
+            j += 1
+        ranges[k] = np.median(rr[:j])
+        bear[k] = np.median(bb[:c])
+    return ranges, bear, best
+
+
 def virtual_scan(
     points: np.ndarray, origin: np.ndarray, heading: float, lidar: LidarConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -104,15 +135,15 @@ def virtual_scan(
     bins, pol, dz = bins[order], pol[order], dz[order]
     starts = np.flatnonzero(np.r_[True, bins[1:] != bins[:-1]])
     ends = np.r_[starts[1:], len(bins)]
-    ranges = np.empty(len(starts))
-    bear = np.empty(len(starts))
-    best_dz = np.empty(len(starts))
-    for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
-        best_dz[k] = dz[a:b].min()
-        layer = dz[a:b] <= best_dz[k] + PLANE_LAYER_M
-        r = pol[a:b, 0][layer]  # sorted by range within the bin
-        ranges[k] = np.median(r[r <= r[0] + FIRST_SURFACE_M])
-        bear[k] = np.median(pol[a:b, 1][layer])
+    ranges, bear, best_dz = _bin_surfaces(
+        np.ascontiguousarray(pol[:, 0]),
+        np.ascontiguousarray(pol[:, 1]),
+        dz,
+        starts,
+        ends,
+        PLANE_LAYER_M,
+        FIRST_SURFACE_M,
+    )
     # only the beams whose surface lies in the cloud's layer nearest the plane: a chair's
     # seat edge in the ROI is not what a ray at the plane hits where the column is
     keep = best_dz <= best_dz.min() + PLANE_LAYER_M
