@@ -52,8 +52,9 @@ __all__ = ["SIM_AMCL_CONFIG", "add_arguments", "run"]
 #:   averages after an injection;
 #: * updates every 0.1 m or 0.05 rad (nav2: 0.25 m, 0.2 rad): between updates the pose is
 #:   carried by the wheel odometry, whose heading error grows to over 1 deg RMSE over nav2's
-#:   intervals in the simulator (0.9 deg at these); a converged filter holds about 500
-#:   particles, so the extra updates cost about 1 ms each.
+#:   intervals in the simulator (0.78-0.93 deg at these); a converged filter holds few
+#:   particles (KLD, min 500), so each extra update costs less than the 1.75 ms that
+#:   ``hetnav bench localization`` measures for 5000.
 SIM_AMCL_CONFIG = AmclConfig(
     max_particles=40000,
     update_min_d=0.1,
