@@ -40,6 +40,7 @@ from hetnav.perception.depth_losses import monodepth_loss
 from hetnav.perception.model_io import MEAN, STD, count_macs, count_params
 from hetnav.perception.nets import MonodepthNet
 from hetnav.perception.training import (
+    EpochSampler,
     bf16_supported,
     colour_jitter,
     gen,
@@ -108,28 +109,17 @@ class _Batches:
     def __init__(self, data: DepthTrainData, cfg: DepthTrainConfig) -> None:
         self.data = data
         self.cfg = cfg
-        self.per_epoch = max(len(data.left) // cfg.batch_size, 1)
-        self._perm: tuple[int, np.ndarray] | None = None
-
-    def _order(self, epoch: int) -> np.ndarray:
-        if self._perm is None or self._perm[0] != epoch:
-            self._perm = (
-                epoch,
-                gen(self.cfg.seed, _KEY, 0, epoch).permutation(len(self.data.left)),
-            )
-        return self._perm[1]
+        self.sampler = EpochSampler(len(data.left), cfg.batch_size, cfg.seed, _KEY)
 
     def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         cfg = self.cfg
-        epoch, pos = divmod(step, self.per_epoch)
-        order = self._order(epoch)
         b = cfg.batch_size
+        idx = self.sampler.indices(step)
         rng = gen(cfg.seed, _KEY, 1, step)
         _, h, w, _ = self.data.left.shape
         ls = np.empty((b, h, w, 3), np.float32)
         rs = np.empty((b, h, w, 3), np.float32)
-        for i in range(b):
-            k = order[(pos * b + i) % len(order)]
+        for i, k in enumerate(idx):
             left = self.data.left[k].astype(np.float32) / 255.0
             right = self.data.right[k].astype(np.float32) / 255.0
             if cfg.hflip and rng.random() < 0.5:  # the mirrored right view is a left view

@@ -47,6 +47,7 @@ from hetnav.perception.model_io import (
     save_checkpoint,
 )
 from hetnav.perception.training import (
+    EpochSampler,
     bf16_supported,
     colour_jitter,
     gen,
@@ -117,23 +118,14 @@ class _Batches:
         self.data = data
         self.cfg = cfg
         self.key = _STAGE_KEYS[stage]
-        self.per_epoch = max(len(data.rgb) // cfg.batch_size, 1)
-        self._perm: tuple[int, np.ndarray] | None = None
+        self.sampler = EpochSampler(len(data.rgb), cfg.batch_size, cfg.seed, self.key)
         self.mean = np.asarray(MEAN, np.float32)
         self.std = np.asarray(STD, np.float32)
 
-    def _order(self, epoch: int) -> np.ndarray:
-        if self._perm is None or self._perm[0] != epoch:
-            order = gen(self.cfg.seed, self.key, 0, epoch).permutation(len(self.data.rgb))
-            self._perm = (epoch, order)
-        return self._perm[1]
-
     def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor]:
         cfg = self.cfg
-        epoch, pos = divmod(step, self.per_epoch)
-        order = self._order(epoch)
         b = cfg.batch_size
-        idx = [order[(pos * b + i) % len(order)] for i in range(b)]
+        idx = self.sampler.indices(step)
         rng = gen(cfg.seed, self.key, 1, step)
         w_in, h_in = self.data.input_size
         _, hr, wr, _ = self.data.rgb.shape

@@ -16,6 +16,7 @@ from torch import nn
 from hetnav.errors import UsageError
 
 __all__ = [
+    "EpochSampler",
     "atomic_save",
     "bf16_supported",
     "colour_jitter",
@@ -29,6 +30,25 @@ __all__ = [
 def gen(*key: int) -> np.random.Generator:
     """A generator seeded by the integers ``key`` (seed, stage, purpose, step ...)."""
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(list(key))))
+
+
+class EpochSampler:
+    """Deterministic mini-batches over ``n`` samples: each epoch a permutation seeded by
+    ``(seed, key, 0, epoch)``; :meth:`indices` of ``step`` depends on nothing else."""
+
+    def __init__(self, n: int, batch_size: int, seed: int, key: int) -> None:
+        self.n, self.batch_size, self.seed, self.key = n, batch_size, seed, key
+        self.per_epoch = max(n // batch_size, 1)
+        self._perm: tuple[int, np.ndarray] | None = None
+
+    def indices(self, step: int) -> np.ndarray:
+        """The ``batch_size`` sample indices of ``step`` (wrapping within the epoch)."""
+        epoch, pos = divmod(step, self.per_epoch)
+        if self._perm is None or self._perm[0] != epoch:
+            self._perm = (epoch, gen(self.seed, self.key, 0, epoch).permutation(self.n))
+        order = self._perm[1]
+        b = self.batch_size
+        return order[(pos * b + np.arange(b)) % self.n]
 
 
 def bf16_supported() -> bool:
