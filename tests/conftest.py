@@ -56,3 +56,16 @@ def shared_data() -> Path:
 def make_room():
     """Factory for :func:`room` worlds."""
     return room
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``hetnav ARGV...`` in-process: returns ``(exit code, stdout, stderr)``."""
+    from hetnav.cli import main
+
+    def run(*argv: str) -> tuple[int, str, str]:
+        rc = main(list(argv))
+        out, err = capsys.readouterr()
+        return rc, out, err
+
+    return run

@@ -10,30 +10,21 @@ from hetnav.cli import main
 from hetnav.worldgen import WorldSpec, generate
 
 
-def run(capsys, *argv):
-    rc = main(list(argv))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def test_generate_check_show(tmp_path, capsys):
+def test_generate_check_show(tmp_path, cli):
     out = tmp_path / "o.json"
-    rc, text, _ = run(
-        capsys, "worlds", "generate", "--kind", "office", "--seed", "2", "-o", str(out)
-    )
+    rc, text, _ = cli("worlds", "generate", "--kind", "office", "--seed", "2", "-o", str(out))
     assert rc == 0 and "office floor" in text
     assert out.read_text() == generate("office", 2).to_json()
-    rc, text, _ = run(capsys, "worlds", "check", str(out))
+    rc, text, _ = cli("worlds", "check", str(out))
     assert rc == 0 and ": ok (office, seed 2)" in text
     png = tmp_path / "o.png"
-    rc, _, _ = run(capsys, "worlds", "show", str(out), "--png", str(png))
+    rc, _, _ = cli("worlds", "show", str(out), "--png", str(png))
     assert rc == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_generator_params_from_the_command_line(tmp_path, capsys):
+def test_generator_params_from_the_command_line(tmp_path, cli):
     out = tmp_path / "c.json"
-    rc, _, _ = run(
-        capsys,
+    rc, _, _ = cli(
         "worlds",
         "generate",
         "--kind",
@@ -94,17 +85,17 @@ def test_errors_are_one_line_exit_2(tmp_path, monkeypatch, capsys, argv, message
     assert "Traceback" not in err
 
 
-def test_bad_world_file_names_the_field(tmp_path, capsys):
+def test_bad_world_file_names_the_field(tmp_path, cli):
     bad = generate("hall", 1).to_dict()
     bad["obstacles"][3]["height"] = -0.2
     p = tmp_path / "bad.json"
     p.write_text(json.dumps(bad))
-    rc, _, err = run(capsys, "worlds", "check", str(p))
+    rc, _, err = cli("worlds", "check", str(p))
     assert rc == 2
     assert err == f"hetnav: error: {p}: obstacles[3].height: must be > 0, got -0.2\n"
 
 
-def test_unwritable_output_fails_before_any_work(tmp_path, capsys):
+def test_unwritable_output_fails_before_any_work(tmp_path, cli):
     import os
 
     if os.geteuid() == 0:
@@ -113,24 +104,23 @@ def test_unwritable_output_fails_before_any_work(tmp_path, capsys):
     ro.mkdir()
     ro.chmod(0o500)
     try:
-        rc, out, err = run(capsys, "bench", "sensors", "--json", str(ro / "f.json"))
+        rc, out, err = cli("bench", "sensors", "--json", str(ro / "f.json"))
         assert rc == 2 and "not writable" in err and out == ""
     finally:
         ro.chmod(0o700)
 
 
-def test_output_path_that_is_a_file_fails_before_any_work(tmp_path, capsys):
+def test_output_path_that_is_a_file_fails_before_any_work(tmp_path, cli):
     blocker = tmp_path / "file"
     blocker.write_text("keep me")
-    rc, out, err = run(capsys, "bench", "sensors", "--out", str(blocker / "sub"))
+    rc, out, err = cli("bench", "sensors", "--out", str(blocker / "sub"))
     assert rc == 2 and "output folder is not writable" in err and out == ""
     assert blocker.read_text() == "keep me"
 
 
-def test_bench_sensors_writes_its_figures(tmp_path, capsys):
+def test_bench_sensors_writes_its_figures(tmp_path, cli):
     js = tmp_path / "s.json"
-    rc, text, _ = run(
-        capsys,
+    rc, text, _ = cli(
         "bench",
         "sensors",
         "--repeat",

@@ -11,12 +11,6 @@ TINY = ["--n-corridor", "2", "--n-people", "1", "--n-chairs", "1", "--n-val", "2
 TINY += ["--n-test", "2", "--n-ood", "1", "--no-progress"]
 
 
-def run(capsys, *argv):
-    rc = main(list(argv))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
 @pytest.fixture(scope="module")
 def tiny_stereo(tmp_path_factory):
     root = tmp_path_factory.mktemp("stereo") / "data"
@@ -24,7 +18,7 @@ def tiny_stereo(tmp_path_factory):
     return root
 
 
-def test_data_stereo_writes_a_deterministic_manifest(tiny_stereo, tmp_path, capsys):
+def test_data_stereo_writes_a_deterministic_manifest(tiny_stereo, tmp_path, cli):
     m = json.loads((tiny_stereo / "manifest.json").read_text())
     assert {s: len(v) for s, v in m["splits"].items()} == {
         "train": 4,
@@ -44,13 +38,13 @@ def test_data_stereo_writes_a_deterministic_manifest(tiny_stereo, tmp_path, caps
     assert set(rec["files"]) == {"left", "right", "depth", "label"}
     assert (tiny_stereo / rec["files"]["depth"]).read_bytes()[:4] == b"\x89PNG"
     again = tmp_path / "again"
-    rc, out, _ = run(capsys, "data", "stereo", "--out", str(again), "--workers", "1", *TINY)
+    rc, out, _ = cli("data", "stereo", "--out", str(again), "--workers", "1", *TINY)
     assert rc == 0 and "train 4, val 2, test 2, ood 1 pairs" in out
     assert (again / "manifest.json").read_bytes() == (tiny_stereo / "manifest.json").read_bytes()
 
 
 @pytest.mark.train
-def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, capsys):
+def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, cli):
     toml = tmp_path / "t.toml"
     toml.write_text(
         "batch_size = 2\nthreads = 1\ncheckpoint_every = 1\n"
@@ -60,7 +54,7 @@ def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, caps
     export = tmp_path / "exported" / "d.pt"
     argv = ["train", "depth", "--data", str(tiny_stereo), "--out", str(out), "--config", str(toml)]
     argv += ["--steps", "2", "--no-progress"]
-    rc, text, _ = run(capsys, *argv, "--export", str(export))
+    rc, text, _ = cli(*argv, "--export", str(export))
     assert rc == 0 and "fit (Eq. 4" in text and "training time" in text
     assert export.read_bytes() == (out / "depth.pt").read_bytes()
     from hetnav.perception.depth import DepthModel
@@ -70,14 +64,13 @@ def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, caps
     assert meta["camera"]["focal_px_input"] == pytest.approx(128)
     assert meta["train_config"]["steps"] == 2 and len(meta["data_manifest_sha256"]) == 64
     assert set(meta["calibration"]) >= {"b1", "b2", "b3", "b4", "d_min", "d_max", "conversion"}
-    rc, _, err = run(capsys, *argv)
+    rc, _, err = cli(*argv)
     assert rc == 2 and "checkpoint is already there" in err
-    rc, _, _ = run(capsys, *argv, "--resume")
+    rc, _, _ = cli(*argv, "--resume")
     assert rc == 0
 
     js = tmp_path / "e.json"
-    rc, text, _ = run(
-        capsys,
+    rc, text, _ = cli(
         "eval",
         "depth",
         "--data",
@@ -113,10 +106,10 @@ def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, caps
         (["eval", "depth", "--limit", "0"], "--limit must be >= 1"),
     ],
 )
-def test_one_line_errors(argv, message, tmp_path, capsys):
+def test_one_line_errors(argv, message, tmp_path, cli):
     (tmp_path / "afile").write_text("x")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "other.txt").write_text("x")
-    rc, _, err = run(capsys, *(a.replace("{tmp}", str(tmp_path)) for a in argv))
+    rc, _, err = cli(*(a.replace("{tmp}", str(tmp_path)) for a in argv))
     assert rc == 2
     assert message in err and err.count("\n") == 1

@@ -10,12 +10,6 @@ from hetnav.cli import main
 TINY = ["--n-train", "2", "--n-val", "1", "--n-test", "1", "--n-ood", "1", "--no-progress"]
 
 
-def run(capsys, *argv):
-    rc = main(list(argv))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory):
     root = tmp_path_factory.mktemp("seg") / "data"
@@ -23,7 +17,7 @@ def tiny_data(tmp_path_factory):
     return root
 
 
-def test_data_seg_writes_a_deterministic_manifest(tiny_data, tmp_path, capsys):
+def test_data_seg_writes_a_deterministic_manifest(tiny_data, tmp_path, cli):
     m = json.loads((tiny_data / "manifest.json").read_text())
     assert {s: len(v) for s, v in m["splits"].items()} == {
         "train": 2,
@@ -35,18 +29,17 @@ def test_data_seg_writes_a_deterministic_manifest(tiny_data, tmp_path, capsys):
     assert (tiny_data / rec["files"]["rgb"]).read_bytes()[:4] == b"\x89PNG"
     assert rec["world"]["seed"] == 300_000 and len(rec["added_obstacles"]) >= 4
     again = tmp_path / "again"
-    rc, out, _ = run(capsys, "data", "seg", "--out", str(again), "--workers", "1", *TINY)
+    rc, out, _ = cli("data", "seg", "--out", str(again), "--workers", "1", *TINY)
     assert rc == 0 and "train 2, val 1, test 1, ood 1 images" in out
     assert (again / "manifest.json").read_bytes() == (tiny_data / "manifest.json").read_bytes()
     # a second call on a complete folder renders nothing and says the same
-    rc, out2, _ = run(capsys, "data", "seg", "--out", str(again), *TINY)
+    rc, out2, _ = cli("data", "seg", "--out", str(again), *TINY)
     assert rc == 0 and out2.split(";")[0] == out.split(";")[0]
 
 
-def test_eval_seg_json_figures(tiny_data, tmp_path, capsys):
+def test_eval_seg_json_figures(tiny_data, tmp_path, cli):
     js = tmp_path / "seg.json"
-    rc, out, _ = run(
-        capsys,
+    rc, out, _ = cli(
         "eval",
         "seg",
         "--data",
@@ -73,10 +66,9 @@ def test_eval_seg_json_figures(tiny_data, tmp_path, capsys):
     assert 0.0 <= fig["precision_road"] <= 1.0
 
 
-def test_bench_perception_json_figures(tmp_path, capsys):
+def test_bench_perception_json_figures(tmp_path, cli):
     js = tmp_path / "p.json"
-    rc, out, _ = run(
-        capsys,
+    rc, out, _ = cli(
         "bench",
         "perception",
         "--repeat",
@@ -99,7 +91,7 @@ def test_bench_perception_json_figures(tmp_path, capsys):
 
 
 @pytest.mark.train
-def test_train_seg_from_the_command_line(tiny_data, tmp_path, capsys):
+def test_train_seg_from_the_command_line(tiny_data, tmp_path, cli):
     toml = tmp_path / "t.toml"
     toml.write_text(
         "batch_size = 2\nthreads = 1\n"
@@ -110,15 +102,15 @@ def test_train_seg_from_the_command_line(tiny_data, tmp_path, capsys):
     export = tmp_path / "exported" / "s.pt"
     argv = ["train", "seg", "--data", str(tiny_data), "--out", str(out), "--config", str(toml)]
     argv += ["--teacher-steps", "2", "--student-steps", "2", "--no-progress"]
-    rc, text, _ = run(capsys, *argv, "--export", str(export))
+    rc, text, _ = cli(*argv, "--export", str(export))
     assert rc == 0 and "teacher:" in text and "student:" in text and "training time" in text
     assert export.read_bytes() == (out / "student.pt").read_bytes()
     opts = json.loads((out / "options.json").read_text())
     assert opts["train_config"]["student_steps"] == 2 and len(opts["data_manifest_sha256"]) == 64
     # the same command again refuses to overwrite the run; --resume finds both stages done
-    rc, _, err = run(capsys, *argv)
+    rc, _, err = cli(*argv)
     assert rc == 2 and "checkpoint is already there" in err
-    rc, _, _ = run(capsys, *argv, "--resume")
+    rc, _, _ = cli(*argv, "--resume")
     assert rc == 0
 
 
@@ -133,11 +125,11 @@ def test_train_seg_from_the_command_line(tiny_data, tmp_path, capsys):
         (["data", "seg", "--out", "{tmp}/d", "--splits", "nope"], "unknown split 'nope'"),
     ],
 )
-def test_one_line_errors(argv, message, tmp_path, capsys):
+def test_one_line_errors(argv, message, tmp_path, cli):
     (tmp_path / "afile").write_text("x")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "other.txt").write_text("x")
-    rc, _, err = run(capsys, *(a.replace("{tmp}", str(tmp_path)) for a in argv))
+    rc, _, err = cli(*(a.replace("{tmp}", str(tmp_path)) for a in argv))
     assert rc == 2
     assert message in err and err.count("\n") == 1
 
