@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "hetnav.planning.cli",
     "hetnav.mapping.cli",
     "hetnav.perception.cli",
+    "hetnav.episode_cli",
 )
 
 EXIT_USAGE = 2

@@ -27,6 +27,7 @@ __all__ = [
     "DepthModelConfig",
     "DepthNoiseConfig",
     "DepthTrainConfig",
+    "EpisodeConfig",
     "FusionConfig",
     "InverseSensorModelConfig",
     "LidarConfig",
@@ -715,6 +716,12 @@ class FusionConfig:
     process_sigma_m_per_s: float = 0.05  # random-walk noise on a track's position
     miss_limit: int = 6  # frames a visible track may go unmatched before it is deleted
     init_sigma_m: float = 1.0
+    # drop corrected camera points in the ROI this much nearer than their beam's return
+    # (the beam crossed free space there); 0: off
+    carve_margin_m: float = 0.0
+    # drop camera objects in the scan plane whose returns the static map explains (the camera
+    # sees an obstacle the map already holds); needs a scan and a static map
+    drop_mapped: bool = False
 
     def __post_init__(self) -> None:
         for f in (
@@ -733,6 +740,7 @@ class FusionConfig:
         ):
             _positive(f, getattr(self, f))
         _nonneg("process_sigma_m_per_s", self.process_sigma_m_per_s)
+        _nonneg("carve_margin_m", self.carve_margin_m)
         if self.min_neighbors < 0 or self.cluster_min_points < 1 or self.miss_limit < 1:
             raise ValueError("min_neighbors: must be >= 0 (cluster_min_points, miss_limit >= 1)")
 
@@ -869,3 +877,79 @@ class SlamConfig:
             )
         if self.tile_cells < 4 or self.tile_cells & (self.tile_cells - 1):
             raise ValueError(f"tile_cells: must be a power of two >= 4, got {self.tile_cells}")
+
+
+#: sensor configurations an episode runs through the same loop
+SENSOR_CONFIGS = ("lidar", "camera", "fusion", "oracle", "none")
+#: where an episode's initial map comes from
+MAP_SOURCES = ("slam", "ground_truth", "empty")
+LOCALIZATION_MODES = ("amcl", "amcl_global", "odometry")
+SEGMENTATION_SOURCES = ("trained", "ground_truth")
+DEPTH_SOURCES = ("trained", "noise_model", "ground_truth")
+_OBSTACLE_KINDS = ("person", "chair", "table", "box", "low", "overhang", "slab")
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """One closed-loop navigation episode (``hetnav.episode``).
+
+    ``sensors``: ``lidar`` (LiDAR only), ``camera`` (camera only), ``fusion`` (the paper's
+    method), ``oracle`` (the true footprints of the new obstacles within ``oracle_range_m``:
+    the upper bound of perception), ``none`` (no perception at all). ``map``: the initial
+    map, by SLAM from an exploration drive (cached per world), the ground-truth LiDAR-plane
+    map, or an empty map (no prior knowledge). ``localization``: AMCL from the known start,
+    AMCL from a uniform belief (global), or wheel odometry alone. ``segmentation`` and
+    ``depth`` name the camera's stages: the trained nets, or the stand-ins (ground-truth
+    labels; the calibrated depth-noise model or ground-truth depth), which the log names.
+    """
+
+    sensors: str = "fusion"
+    map: str = "slam"
+    localization: str = "amcl"
+    segmentation: str = "trained"
+    depth: str = "trained"
+    camera_width: int = 512
+    camera_height: int = 256
+    new_obstacles: int = 2  # obstacles placed on or near the planned path after mapping
+    kinds: tuple[str, ...] = _OBSTACLE_KINDS  # drawn from, in turn
+    lateral_max_m: float = 0.6  # offset of a new obstacle's centre from the path
+    min_gap_m: float = 2.5  # along the path, from the start, between obstacles, and to the goal
+    timeout_s: float = 0.0  # 0: 40 s plus three times the shortest path at full speed
+    goal_tolerance_m: float = 0.3
+    min_track_hits: int = 2  # a fused track enters the costmap once seen this often
+    oracle_range_m: float = 8.0
+    lost_updates: int = 10  # consecutive AMCL updates flagged lost that end the episode
+    no_path_patience_s: float = 3.0  # the robot waits this long for a path before giving up
+    global_settle_s: float = 30.0  # amcl_global: turn in place at most this long to converge
+    max_replans: int = 200
+
+    def __post_init__(self) -> None:
+        for name, value, choices in (
+            ("sensors", self.sensors, SENSOR_CONFIGS),
+            ("map", self.map, MAP_SOURCES),
+            ("localization", self.localization, LOCALIZATION_MODES),
+            ("segmentation", self.segmentation, SEGMENTATION_SOURCES),
+            ("depth", self.depth, DEPTH_SOURCES),
+        ):
+            if value not in choices:
+                raise ValueError(f"{name}: must be one of {', '.join(choices)}, got {value!r}")
+        for f in ("camera_width", "camera_height"):
+            if not 16 <= getattr(self, f) <= 4096:
+                raise ValueError(f"{f}: must be in [16, 4096], got {getattr(self, f)}")
+        if self.new_obstacles < 0 or self.min_track_hits < 1 or self.lost_updates < 1:
+            raise ValueError("new_obstacles: must be >= 0 (min_track_hits, lost_updates >= 1)")
+        kinds = tuple(self.kinds)
+        if not kinds or any(k not in _OBSTACLE_KINDS for k in kinds):
+            known = ", ".join(_OBSTACLE_KINDS)
+            raise ValueError(f"kinds: each must be one of {known}, got {kinds}")
+        object.__setattr__(self, "kinds", kinds)
+        for f in ("lateral_max_m", "timeout_s", "no_path_patience_s", "global_settle_s"):
+            _nonneg(f, getattr(self, f))
+        for f in ("min_gap_m", "goal_tolerance_m", "oracle_range_m"):
+            _positive(f, getattr(self, f))
+        if self.max_replans < 0:
+            raise ValueError(f"max_replans: must be >= 0, got {self.max_replans}")
+
+    @property
+    def uses_camera(self) -> bool:
+        return self.sensors in ("camera", "fusion")

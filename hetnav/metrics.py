@@ -21,6 +21,30 @@ A success rate ``k / n`` is reported with its Wilson score interval
 
 the interval is ``[centre - half, centre + half]``. Unlike the normal approximation it stays
 inside ``[0, 1]`` and is not empty at ``k = 0`` or ``k = n``.
+
+Navigation episodes
+-------------------
+With ``S`` the episode's success (1 or 0), ``l`` the ground-truth shortest path from start
+to goal for the robot's footprint (in the world as the episode found it, new obstacles
+included) and ``p`` the length of the path the robot actually drove:
+
+* SPL, success weighted by path length (Anderson et al., "On Evaluation of Embodied
+  Navigation Agents", 2018; habitat-lab's ``SPL``): ``S * l / max(l, p)``, in ``[0, 1]``.
+* BARN score (Perille et al., "Benchmarking Metric Ground Navigation", SSRR 2020, the BARN
+  challenge's score): ``S * OT / clip(AT, 2 OT, 8 OT)`` with ``AT`` the time the robot took
+  [s] and ``OT = l / 2 m/s`` the optimal time at BARN's reference speed. A robot limited to
+  ``v_max`` scores at most ``OT / max(2 OT, l / v_max)`` (0.25 at 0.5 m/s).
+* path length ``p = sum_k ||x_{k+1} - x_k||`` over the true positions [m];
+* clearance: the true distance from the robot's body to the nearest geometry, minimum and
+  mean over the steps [m] (negative inside geometry);
+* detection distance of an obstacle: the true distance from the robot's body to the
+  obstacle's surface when a belief first lies on it [m];
+* obstacle localization error: the mean absolute difference between the distance the stack
+  believed (from its estimated pose to its nearest point of the obstacle) and the true one
+  (from the true pose to the obstacle's nearest surface) [m];
+* perception gap: the mean absolute difference between the clearance the stack believed
+  (its estimated pose against its costmap's lethal cells) and the true clearance, and its
+  largest overestimate (believed minus true: room the stack thought it had but had not) [m].
 """
 
 from __future__ import annotations
@@ -31,7 +55,19 @@ import numpy as np
 
 from hetnav.types import wrap_angle
 
-__all__ = ["WILSON_Z95", "pose_errors", "rmse", "wilson_interval"]
+__all__ = [
+    "BARN_REFERENCE_SPEED_MPS",
+    "WILSON_Z95",
+    "barn_score",
+    "path_length_m",
+    "pose_errors",
+    "rmse",
+    "spl",
+    "wilson_interval",
+]
+
+#: BARN's reference speed for the optimal time ``OT = l / 2 m/s`` [m/s]
+BARN_REFERENCE_SPEED_MPS = 2.0
 
 #: the standard normal quantile 0.975, for two-sided 95 % intervals
 WILSON_Z95 = 1.959963984540054
@@ -76,3 +112,33 @@ def wilson_interval(successes: int, trials: int, z: float = WILSON_Z95) -> tuple
     centre = (p + z2 / (2.0 * n)) / denom
     half = z / denom * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n))
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def spl(success: bool, shortest_m: float, path_m: float) -> float:
+    """Success weighted by path length, ``S * l / max(l, p)`` (module docstring)."""
+    if not success:
+        return 0.0
+    short, p = float(shortest_m), float(path_m)
+    if not (math.isfinite(short) and short >= 0 and math.isfinite(p) and p >= 0):
+        raise ValueError(f"need finite non-negative lengths, got l={short}, p={p}")
+    m = max(short, p)
+    return 1.0 if m == 0 else short / m
+
+
+def barn_score(success: bool, shortest_m: float, time_s: float) -> float:
+    """BARN's ``S * OT / clip(AT, 2 OT, 8 OT)``, ``OT = l / 2 m/s`` (module docstring)."""
+    if not success:
+        return 0.0
+    short, t = float(shortest_m), float(time_s)
+    if not (math.isfinite(short) and short > 0 and math.isfinite(t) and t >= 0):
+        raise ValueError(f"need l > 0 and a finite time >= 0, got l={short}, t={t}")
+    ot = short / BARN_REFERENCE_SPEED_MPS
+    return ot / min(max(t, 2.0 * ot), 8.0 * ot)
+
+
+def path_length_m(xy: np.ndarray) -> float:
+    """Length ``sum ||x_{k+1} - x_k||`` of a polyline ``xy (K, 2)`` [m] (0 for K < 2)."""
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(p) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())

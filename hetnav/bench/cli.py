@@ -23,6 +23,7 @@ BENCHES: dict[str, str] = {
     "mapping": "hetnav.bench.mapping",
     "localization": "hetnav.bench.localization",
     "perception": "hetnav.bench.perception",
+    "episode": "hetnav.bench.episode",
 }
 
 #: ``hetnav eval NAME`` -> module
@@ -32,6 +33,7 @@ EVALS: dict[str, str] = {
     "localization": "hetnav.localization.evaluate",
     "seg": "hetnav.perception.evaluate_seg",
     "depth": "hetnav.perception.evaluate_depth",
+    "episodes": "hetnav.episode_eval",
 }
 
 

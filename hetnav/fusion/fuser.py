@@ -63,6 +63,7 @@ __all__ = [
     "FusionFrame",
     "HeterogeneousFusion",
     "beam_bins",
+    "carve_free_space",
     "complementary_correct",
     "virtual_scan",
 ]
@@ -167,6 +168,39 @@ def complementary_correct(
     return out + [origin_xy[0], origin_xy[1], origin_z]
 
 
+def carve_free_space(
+    cloud: np.ndarray,
+    scan: LaserScan,
+    origin: np.ndarray,
+    heading: float,
+    plane_z: float,
+    roi_half_m: float,
+    margin_m: float,
+) -> np.ndarray:
+    """Drop the points of ``cloud (N, 3)`` (world) that the scan shows to be free space: in
+    the ROI about the scan plane and nearer than the return of their nearest beam by more
+    than ``margin_m`` (the beam passed through where they are). Points off the plane's band,
+    or on beams without a valid return, are kept: the LiDAR says nothing about them."""
+    c = np.asarray(cloud, dtype=np.float64)
+    if not len(c):
+        return c
+    band = np.abs(c[:, 2] - plane_z) <= roi_half_m
+    if not band.any():
+        return c
+    pol = polar_from(origin, heading, c[band, :2])
+    n = len(scan.ranges)
+    k = np.round((pol[:, 1] - scan.angle_min) / scan.angle_increment).astype(np.int64)
+    full = abs(scan.angle_increment) * n >= 2 * math.pi - 1e-6
+    k = np.mod(k, n) if full else k
+    ok = (k >= 0) & (k < n)
+    r = np.full(len(k), np.inf)
+    r[ok] = scan.ranges[k[ok]]
+    valid = np.isfinite(r) & (r >= scan.range_min) & (r < scan.range_max)
+    drop = np.zeros(len(c), dtype=bool)
+    drop[np.flatnonzero(band)] = valid & (pol[:, 0] < r - margin_m)
+    return c[~drop]
+
+
 @dataclass
 class _Track:
     id: int
@@ -201,6 +235,7 @@ class FusedTrack:
     footprint : (M, 2) world points inside the robot's body band, for the costmap
     plane_points : (K, 3) what the track knows about the scan plane: the corrected cloud's
         points in the ROI and the scan points it claimed (at the plane's height)
+    hits : frames that have updated the track so far
     """
 
     id: int
@@ -211,6 +246,7 @@ class FusedTrack:
     cloud: np.ndarray | None
     footprint: np.ndarray
     plane_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    hits: int = 0
 
     @property
     def camera_only(self) -> bool:
@@ -321,7 +357,10 @@ class HeterogeneousFusion:
 
         if objects is not None:
             polar = polar_from(origin, pose.theta, pts) if len(pts) else np.zeros((0, 2))
+            mapped = self._mapped_returns(scan, pose, origin) if cfg.drop_mapped else None
             for obj in objects:
+                if mapped is not None and self._is_mapped(obj, mapped, origin, pose, scan):
+                    continue  # the camera sees an obstacle the map already holds
                 z_l = R_l = lidar_pts = None
                 cbins, cpts = self._camera_bins(obj, origin, pose)
                 use = np.ones(len(cbins), dtype=bool)
@@ -370,6 +409,16 @@ class HeterogeneousFusion:
                 track.camera = True
                 track.camera_sigma_m = sigma_c
                 track.cloud = self._correct(track, obj, c_xy, z_l, origin, pose)
+                if cfg.carve_margin_m > 0 and scan is not None:
+                    track.cloud = carve_free_space(
+                        track.cloud,
+                        scan,
+                        origin,
+                        pose.theta,
+                        plane,
+                        cfg.roi_half_m,
+                        cfg.carve_margin_m,
+                    )
                 track.hits += 1
                 track.misses = 0
                 updated.add(track.id)
@@ -397,6 +446,40 @@ class HeterogeneousFusion:
 
         self._count_misses(updated, pose, origin, scan is not None, objects is not None)
         return FusionFrame(stamp, tuple(self._output(t) for t in self.tracks), associations)
+
+    def _mapped_returns(
+        self, scan: LaserScan | None, pose: Pose2D, origin: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(polar (K, 2), explained (K,) bool)`` of every valid return, or ``None``."""
+        if scan is None or self.static is None:
+            return None
+        beams, pts = scan_points(scan, pose, self.T_base_lidar, None)
+        if not len(pts):
+            return None
+        return polar_from(origin, pose.theta, pts), self.static.explained(pts)
+
+    def _is_mapped(
+        self,
+        obj: CameraObject,
+        mapped: tuple[np.ndarray, np.ndarray],
+        origin: np.ndarray,
+        pose: Pose2D,
+        scan: LaserScan | None,
+    ) -> bool:
+        """Whether a camera object in the scan plane is an obstacle of the static map: the
+        returns inside its bearing interval and range gate (those
+        :meth:`_claim_for_object` would claim) are at least two, the map explains every one
+        of them, and their median range agrees with the camera's within two of its sigmas
+        (plus 0.1 m). A return far behind the camera's estimate does not make the object
+        the map's: the camera may see something nearer that the plane does not cross."""
+        if not obj.in_plane:
+            return False
+        polar, explained = mapped
+        inside = self._claim_for_object(obj, origin, pose, polar, scan)
+        if inside.sum() < 2 or not explained[inside].all():
+            return False
+        _, sigma = self._R_camera(float(obj.z[0]))
+        return bool(abs(float(np.median(polar[inside, 0])) - obj.z[0]) <= 2.0 * sigma + 0.1)
 
     def _bins(self, bearing: np.ndarray) -> np.ndarray:
         return beam_bins(self.lidar, bearing)
@@ -534,4 +617,4 @@ class HeterogeneousFusion:
             lp = t.lidar_points
             plane.append(np.column_stack([lp, np.full(len(lp), h)]))
         pp = np.concatenate(plane) if plane else np.zeros((0, 3))
-        return FusedTrack(t.id, t.ekf.xy, t.ekf.P, t.lidar, t.camera, t.cloud, fp, pp)
+        return FusedTrack(t.id, t.ekf.xy, t.ekf.P, t.lidar, t.camera, t.cloud, fp, pp, t.hits)

@@ -53,6 +53,7 @@ import numpy as np
 from hetnav.config import CameraConfig, SegDataConfig, SimConfig
 from hetnav.errors import UsageError
 from hetnav.types import Label, Pose2D
+from hetnav.worldgen.obstacles import random_dimensions
 from hetnav.worldgen.spec import Lighting, Obstacle, TextureSpec, WorldSpec
 
 __all__ = [
@@ -220,26 +221,6 @@ def _lighting(rng: np.random.Generator, ood: bool) -> Lighting:
     )
 
 
-def _obstacle_dims(kind: str, rng: np.random.Generator) -> tuple[float, float, float, float]:
-    """``(length, width, height, z_min)`` [m] of a random obstacle of ``kind``."""
-    u = rng.uniform
-    if kind == "person":
-        return u(0.25, 0.4), u(0.45, 0.62), u(1.5, 1.9), 0.0
-    if kind == "chair":
-        s = u(0.55, 0.68)
-        return s, s, u(0.85, 1.05), 0.0
-    if kind == "table":
-        return u(0.8, 1.6), u(0.6, 0.9), u(0.7, 0.78), 0.0
-    if kind == "box":
-        return u(0.3, 0.8), u(0.3, 0.8), u(0.3, 1.2), 0.0
-    if kind == "low":
-        return u(0.2, 0.8), u(0.2, 0.8), u(0.05, 0.24), 0.0
-    if kind == "overhang":
-        return u(0.4, 1.2), u(0.25, 0.6), u(0.05, 0.25), u(0.32, 0.55)
-    # slab: any height band
-    return u(0.4, 1.4), u(0.4, 1.0), u(0.03, 0.3), u(0.0, 1.5)
-
-
 @dataclass(frozen=True)
 class _WorldGrids:
     """What pose and obstacle sampling need of one world, on a 5 cm grid.
@@ -338,7 +319,7 @@ def _place_obstacles(
         for _try in range(40):
             j = int(rng.integers(len(cand_x)))
             kind = str(rng.choice(kinds))
-            L, W, H, z0 = _obstacle_dims(kind, rng)
+            L, W, H, z0 = random_dimensions(kind, rng)
             half_diag = 0.5 * math.hypot(L, W)
             if g.clearance_m[cand_y[j], cand_x[j]] < half_diag + pad:
                 continue

@@ -6,8 +6,8 @@ costmap, then decides:
 
 * an obstacle **blocks** the path when the robot's footprint swept along the rest of the
   path (from the robot's projection on it to the goal) meets the obstacle inflated by the
-  robot's radius: some point of the path comes within the inscribed radius of one of the
-  obstacle's cells (the costmap's own test for cost 253);
+  robot's radius: some point of the path lies in a cell within the inscribed radius of one
+  of the obstacle's cells (the costmap's own test for cost 253, cell centre to cell centre);
 * the robot **replans** when a blocking obstacle lies within ``trigger_distance_m`` (2 m, the
   paper's figure) of the robot: grid A* on the updated costmap, cost-aware, from the current
   pose to the path's goal, then line-of-sight shortening that keeps the clearance (up to the
@@ -162,7 +162,11 @@ def find_blockers(costmap: Costmap, path_points: np.ndarray, robot_xy: np.ndarra
         owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(cells)])
         centres = grid.cell_to_world(np.concatenate(cells))
         tree = cKDTree(centres)
-        near = tree.query_ball_point(samples, r_ins + 1e-9)
+        # the test of the costmap's cells (cost 253 within r_ins of a lethal cell, centre to
+        # centre), applied to the cell each sample lies in: a path through free cells, as
+        # the planners make, is never blocked by the footprints it was planned around
+        sample_cells = grid.cell_to_world(grid.world_to_cell(samples))
+        near = tree.query_ball_point(sample_cells, r_ins + 1e-9)
         first_arc: dict[int, tuple[float, int]] = {}
         for j, hits in enumerate(near):
             for h in hits:
@@ -193,9 +197,15 @@ def plan_on_costmap(
     *,
     cost_aware: bool = True,
     connectivity: int = 8,
+    escape_m: float = 0.0,
 ) -> tuple[Path, float]:
     """Grid A* on a costmap's free space from ``start_xy`` to ``goal_xy`` [m], shortened by
     line-of-sight shortcuts that keep the clearance (up to the inflation radius).
+
+    ``escape_m > 0``: a start inside the inscribed zone (a footprint stamped around a robot
+    already close to an obstacle) plans from the nearest free cell within ``escape_m``, the
+    path leading there straight from the start (nav2's planners do the same rather than
+    give up); the clearance is that of the planned part.
 
     Returns
     -------
@@ -212,6 +222,12 @@ def plan_on_costmap(
     free = costmap.free()
     s = grid.world_to_cell(s_xy)
     g = grid.world_to_cell(g_xy)
+    lead: np.ndarray | None = None
+    if escape_m > 0 and grid.in_bounds(s) and not free[s[1], s[0]]:
+        esc = _nearest_free(free, s, escape_m / grid.resolution)
+        if esc is not None:
+            lead, s = s_xy, esc
+            s_xy = grid.cell_to_world(esc)
     gp = astar(
         free,
         (int(s[0]), int(s[1])),
@@ -232,7 +248,24 @@ def plan_on_costmap(
     pts = pts[shortcut_polyline(free, dist, pts, clearance_cap=costmap.config.inflation_radius_m)]
     _, clearance = path_clearance(free, dist, pts)
     world = np.array([grid.origin.x, grid.origin.y]) + pts * grid.resolution
+    if lead is not None:
+        world = np.concatenate([lead[None], world])
     return Path(world, float(np.linalg.norm(np.diff(world, axis=0), axis=1).sum())), clearance
+
+
+def _nearest_free(free: np.ndarray, cell: np.ndarray, radius_cells: float) -> np.ndarray | None:
+    """The free cell nearest ``cell`` within ``radius_cells`` (``None`` if there is none)."""
+    r = int(math.ceil(radius_cells))
+    x0, y0 = max(int(cell[0]) - r, 0), max(int(cell[1]) - r, 0)
+    win = free[y0 : int(cell[1]) + r + 1, x0 : int(cell[0]) + r + 1]
+    iy, ix = np.nonzero(win)
+    if not len(ix):
+        return None
+    d2 = (ix + x0 - cell[0]) ** 2 + (iy + y0 - cell[1]) ** 2
+    k = int(np.argmin(d2))
+    if d2[k] > radius_cells * radius_cells:
+        return None
+    return np.array([ix[k] + x0, iy[k] + y0], dtype=np.int64)
 
 
 # -- the replanner --------------------------------------------------------------------------
@@ -248,16 +281,26 @@ class Replanner:
     planner : {"grid_astar", "roadmap"}
     cost_aware : bool
         Grid A* weighs steps by the inflation cost (``config.cost_weight``).
+    escape_m : float
+        Grid A* from a start inside the inscribed zone plans from the nearest free cell
+        within this distance (:func:`plan_on_costmap`); 0 fails instead.
     """
 
     def __init__(
-        self, costmap: Costmap, *, planner: str = "grid_astar", cost_aware: bool = True
+        self,
+        costmap: Costmap,
+        *,
+        planner: str = "grid_astar",
+        cost_aware: bool = True,
+        escape_m: float = 0.0,
     ) -> None:
         if planner not in ("grid_astar", "roadmap"):
             raise ValueError(f"planner must be 'grid_astar' or 'roadmap', got {planner!r}")
         self.costmap = costmap
         self.planner = planner
         self.cost_aware = cost_aware
+        self.escape_m = float(escape_m)
+        self._clear: tuple[Path, int] | None = None  # (path, costmap version) found clear
 
     @property
     def trigger_distance_m(self) -> float:
@@ -282,9 +325,15 @@ class Replanner:
         for key, poly in (footprints or {}).items():
             cm.stamp_polygon(key, np.asarray(poly, dtype=np.float64).reshape(-1, 2))
         xy = np.array([pose.x, pose.y])
+        # a path found clear stays clear while neither it nor the costmap changes (the rest
+        # of it only shrinks as the robot moves on)
+        if self._clear is not None and self._clear[0] is path and self._clear[1] == cm.version:
+            return ReplanDecision(False, "path clear", path)
         blockers = tuple(find_blockers(cm, path.points, xy))
         if not blockers:
+            self._clear = (path, cm.version)
             return ReplanDecision(False, "path clear", path)
+        self._clear = None
         near = [b for b in blockers if b.distance_m <= self.trigger_distance_m]
         if not near:
             b = blockers[0]
@@ -308,7 +357,9 @@ class Replanner:
                 res = build_roadmap(cm).plan(xy, goal)
                 new_path, used = res.path, res.planner
             else:
-                new_path, _ = plan_on_costmap(cm, xy, goal, cost_aware=self.cost_aware)
+                new_path, _ = plan_on_costmap(
+                    cm, xy, goal, cost_aware=self.cost_aware, escape_m=self.escape_m
+                )
                 used = "grid_astar"
         except PlanningError as exc:
             return ReplanDecision(

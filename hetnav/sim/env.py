@@ -17,6 +17,7 @@ robot stays where it was while its wheels still turn, so odometry counts the sli
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +83,10 @@ class NavEnv:
         self._camera_period = _period(self.config.camera.rate_hz, dt)
         self._seeded = False
         self._steps = 0
+        #: wall time [s] spent ray casting scans and rendering camera frames inside ``step``
+        #: and ``reset`` (their counts too), for per-stage timings; never reset by ``reset``
+        self.sensor_time_s = {"scan": 0.0, "render": 0.0}
+        self.sensor_calls = {"scan": 0, "render": 0}
         self.pose = self.world.start
         self.odom_pose = Pose2D(0.0, 0.0, 0.0)
         self._rng_sensor: np.random.Generator = stream(self._default_seed, "sensor_noise")
@@ -218,8 +223,12 @@ class NavEnv:
             "camera_right_gt": None,
         }
         if force or self._steps % self._lidar_period == 0:
+            t0 = time.perf_counter()
             obs["scan"] = self.scan()
+            self.sensor_time_s["scan"] += time.perf_counter() - t0
+            self.sensor_calls["scan"] += 1
         if cfg.render_camera and (force or self._steps % self._camera_period == 0):
+            t0 = time.perf_counter()
             if cfg.render_stereo:
                 pair = self.camera.render_stereo(self.pose, t)
                 info["camera_gt"], info["camera_right_gt"] = pair.left, pair.right
@@ -227,6 +236,8 @@ class NavEnv:
             else:
                 info["camera_gt"] = self.camera.render(self.pose, t)
             obs["image"] = info["camera_gt"].image
+            self.sensor_time_s["render"] += time.perf_counter() - t0
+            self.sensor_calls["render"] += 1
         clearance, owner = self.body.nearest(self.pose)
         info["clearance_m"] = clearance
         info["nearest_owner"] = owner

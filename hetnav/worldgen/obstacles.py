@@ -26,7 +26,12 @@ import numpy as np
 from hetnav.worldgen.primitives import BOX, CYLINDER, SPHERE, PrimitiveSet
 from hetnav.worldgen.spec import Obstacle, Wall
 
-__all__ = ["obstacle_primitives", "wall_primitives", "world_primitives"]
+__all__ = [
+    "obstacle_primitives",
+    "random_dimensions",
+    "wall_primitives",
+    "world_primitives",
+]
 
 _DARK = (0.18, 0.18, 0.22, 1.0)
 _GREY = (0.45, 0.45, 0.48, 1.0)
@@ -35,6 +40,28 @@ _SKIN = (0.86, 0.69, 0.57, 1.0)
 
 def _rgba(c: tuple[float, float, float]) -> tuple[float, float, float, float]:
     return (float(c[0]), float(c[1]), float(c[2]), 1.0)
+
+
+def random_dimensions(kind: str, rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """``(length, width, height, z_min)`` [m] of a random obstacle of ``kind``, over the
+    library's range of sizes (a slab may span any height band from the floor to 1.8 m)."""
+    u = rng.uniform
+    if kind == "person":
+        return u(0.25, 0.4), u(0.45, 0.62), u(1.5, 1.9), 0.0
+    if kind == "chair":
+        s = u(0.55, 0.68)
+        return s, s, u(0.85, 1.05), 0.0
+    if kind == "table":
+        return u(0.8, 1.6), u(0.6, 0.9), u(0.7, 0.78), 0.0
+    if kind == "box":
+        return u(0.3, 0.8), u(0.3, 0.8), u(0.3, 1.2), 0.0
+    if kind == "low":
+        return u(0.2, 0.8), u(0.2, 0.8), u(0.05, 0.24), 0.0
+    if kind == "overhang":
+        return u(0.4, 1.2), u(0.25, 0.6), u(0.05, 0.25), u(0.32, 0.55)
+    if kind == "slab":
+        return u(0.4, 1.4), u(0.4, 1.0), u(0.03, 0.3), u(0.0, 1.5)
+    raise ValueError(f"unknown obstacle kind {kind!r}")
 
 
 def _parts_local(o: Obstacle) -> list[tuple]:

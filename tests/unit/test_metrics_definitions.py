@@ -32,3 +32,35 @@ def test_pose_errors_wrap_yaw_and_rmse():
     assert e_yaw == pytest.approx([-0.2, 0.0])
     assert rmse(e_xy) == pytest.approx(math.sqrt(0.125))
     assert math.isnan(rmse(np.zeros(0)))
+
+
+def test_spl_habitat_definition():
+    from hetnav.metrics import spl
+
+    assert spl(True, 10.0, 10.0) == 1.0
+    assert spl(True, 10.0, 12.5) == pytest.approx(0.8)
+    # a path shorter than the "shortest" (rounding of the ground-truth grid) is capped at 1
+    assert spl(True, 10.0, 9.9) == 1.0
+    assert spl(False, 10.0, 10.0) == 0.0
+    assert spl(True, 0.0, 0.0) == 1.0
+    with pytest.raises(ValueError):
+        spl(True, float("nan"), 1.0)
+
+
+def test_barn_score_clips_between_two_and_eight_optimal_times():
+    from hetnav.metrics import barn_score
+
+    # l = 10 m: OT = 5 s; AT is clipped to [10, 40] s
+    assert barn_score(True, 10.0, 4.0) == pytest.approx(0.5)
+    assert barn_score(True, 10.0, 20.0) == pytest.approx(0.25)
+    assert barn_score(True, 10.0, 100.0) == pytest.approx(0.125)
+    assert barn_score(False, 10.0, 20.0) == 0.0
+    # a 0.5 m/s robot driving the shortest path at full speed scores 0.25
+    assert barn_score(True, 7.0, 14.0) == pytest.approx(0.25)
+
+
+def test_path_length():
+    from hetnav.metrics import path_length_m
+
+    assert path_length_m(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]])) == pytest.approx(6.0)
+    assert path_length_m(np.zeros((1, 2))) == 0.0

@@ -137,3 +137,48 @@ def test_plan_on_costmap_cost_aware_keeps_away_from_obstacles():
     p_flat, c_flat = plan_on_costmap(cm, [1.0, 0.5], [11.0, 0.5], cost_aware=False)
     assert c_cost >= c_flat
     assert p_cost.length >= p_flat.length - 1e-9
+
+
+def test_a_path_planned_around_a_footprint_is_not_blocked_by_it():
+    # the blocker test is the costmap's own cell test, so the planner's output around a
+    # stamped footprint never triggers another replan (regression: it used to, every cycle)
+    import numpy as np
+
+    from hetnav.config import PlannerConfig
+    from hetnav.planning.costmap import Costmap
+    from hetnav.planning.replan import find_blockers, plan_on_costmap
+    from hetnav.types import OccupancyGrid, Pose2D
+
+    free = np.zeros((60, 120), bool)
+    free[0, :] = free[-1, :] = True  # walls top and bottom
+    grid = OccupancyGrid.from_occupancy(free, 0.05, Pose2D(0.0, 0.0, 0.0))
+    for yaw in (0.0, 0.4, 0.9):
+        cm = Costmap(grid, PlannerConfig())
+        c, s = np.cos(yaw), np.sin(yaw)
+        box = np.array([[-0.3, -0.2], [0.3, -0.2], [0.3, 0.2], [-0.3, 0.2]]) @ [[c, s], [-s, c]]
+        cm.stamp_polygon("box", box + [3.0, 1.2])
+        path, _ = plan_on_costmap(cm, np.array([0.5, 1.5]), np.array([5.5, 1.5]))
+        assert find_blockers(cm, path.points, np.array([0.5, 1.5])) == []
+
+
+def test_a_start_inside_an_inflated_footprint_escapes_to_free_space():
+    import numpy as np
+    import pytest
+
+    from hetnav.config import PlannerConfig
+    from hetnav.errors import StartOccupied
+    from hetnav.planning.costmap import Costmap
+    from hetnav.planning.replan import plan_on_costmap
+    from hetnav.types import OccupancyGrid, Pose2D
+
+    grid = OccupancyGrid.from_occupancy(np.zeros((60, 120), bool), 0.05, Pose2D(0.0, 0.0, 0.0))
+    cm = Costmap(grid, PlannerConfig())
+    cm.stamp_circle("near", np.array([1.0, 1.5]), 0.1)
+    start = np.array([1.0, 1.2])  # 0.2 m from the disc's centre: inside its inscribed zone
+    with pytest.raises(StartOccupied):
+        plan_on_costmap(cm, start, np.array([5.0, 1.5]))
+    path, _ = plan_on_costmap(cm, start, np.array([5.0, 1.5]), escape_m=0.5)
+    assert np.allclose(path.points[0], start)
+    free = cm.free()
+    cell = grid.world_to_cell(path.points[1])
+    assert free[cell[1], cell[0]]

@@ -1,0 +1,117 @@
+"""Closed-loop speed: the real-time factor of whole episodes per sensor configuration, where
+the time goes, and how close it is to the renderer's own floor.
+
+Each configuration runs the same episode (world, seed, new obstacles) to its end:
+``lidar``, then ``fusion`` with the shipped segmentation and depth nets at 512x256 and at
+256x128 (camera at 5 Hz). The real-time factor is simulated seconds per wall second of the
+control loop (from the first step to the last: sensing, localization, perception, costmap,
+planning, control, simulation). Setting up (loading the nets, the initial map from the
+cache, the roadmap, building the scene) is reported apart.
+
+The reference is the renderer itself, in the same run: the RTF of a loop that did nothing
+but render the camera frames (``floor = simulated time / render time``); ``of_floor`` is the
+share of that floor the whole loop reaches.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hetnav.bench.common import BenchResult, Row
+
+__all__ = ["add_arguments", "run"]
+
+#: stages outside the loop
+SETUP_STAGES = ("map", "initial_plan")
+#: the issue's targets: simulated seconds per wall second
+TARGETS = {"lidar": 50.0, "fusion_512x256": 2.0, "fusion_256x128": 5.0}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--world", default=None, help="world file (default worlds/corridor-3.json)")
+    p.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
+    p.add_argument("--cache", metavar="DIR", help="SLAM map cache (default ~/.cache/hetnav)")
+    p.add_argument(
+        "--map", default="slam", choices=("slam", "ground_truth"), help="initial map (slam)"
+    )
+
+
+def run(args: argparse.Namespace) -> BenchResult:
+    from hetnav.config import EpisodeConfig
+    from hetnav.episode import _load_models, run_episode
+    from hetnav.errors import UsageError
+    from hetnav.worldgen.spec import WorldSpec
+
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    world = (
+        Path(args.world)
+        if args.world
+        else Path(__file__).resolve().parents[2] / "worlds" / "corridor-3.json"
+    )
+    spec = WorldSpec.load(world)
+    models = _load_models(EpisodeConfig(), None)
+    runs = {
+        "lidar": EpisodeConfig(sensors="lidar", map=args.map),
+        "fusion_512x256": EpisodeConfig(sensors="fusion", map=args.map),
+        "fusion_256x128": EpisodeConfig(
+            sensors="fusion", map=args.map, camera_width=256, camera_height=128
+        ),
+    }
+    res = BenchResult("episode")
+    figures: dict = {"world": spec.name, "seed": args.seed}
+    stage_ms: dict[str, float] = {}
+    for name, cfg in runs.items():
+        log = run_episode(spec, cfg, args.seed, cache_dir=args.cache, models=models)
+        sim_s = max(log.time_s, 1e-9)
+        rtf = sim_s / max(log.loop_wall_s, 1e-9)
+        render = log.timings_ms.get("sim_render", {})
+        render_s = render.get("total_ms", 0.0) / 1e3
+        floor = sim_s / render_s if render_s > 0 else float("inf")
+        res.rows.append(
+            Row(
+                f"rtf {name}",
+                rtf,
+                "x real time",
+                TARGETS[name],
+                lower_is_better=False,
+                note=f"{log.outcome}, {sim_s:.1f} s simulated in {log.loop_wall_s:.1f} s"
+                + (f"; renderer floor {floor:.1f}x" if render_s > 0 else ""),
+            )
+        )
+        figures[f"rtf_{name}"] = rtf
+        figures[f"outcome_{name}"] = log.outcome
+        figures[f"sim_s_{name}"] = sim_s
+        figures[f"loop_wall_s_{name}"] = log.loop_wall_s
+        figures[f"setup_wall_s_{name}"] = log.wall_s - log.loop_wall_s
+        if render_s > 0:
+            figures[f"render_floor_rtf_{name}"] = floor
+            figures[f"of_floor_{name}"] = rtf / floor
+        loop_ms = 1e3 * log.loop_wall_s
+        for stage, t in sorted(log.timings_ms.items()):
+            if stage in SETUP_STAGES:
+                continue
+            per_s = t["total_ms"] / sim_s  # wall ms per simulated second
+            stage_ms[f"{name}.{stage}"] = per_s
+            figures[f"stage_ms.{name}.{stage}"] = per_s
+            figures[f"stage_per_call_ms.{name}.{stage}"] = t["per_call_ms"]
+            res.rows.append(
+                Row(
+                    f"  {name} {stage}",
+                    per_s,
+                    "ms per sim s",
+                    note=f"{t['calls']} calls, {t['per_call_ms']:.2f} ms each, "
+                    f"{100 * t['total_ms'] / max(loop_ms, 1e-9):.0f} % of the loop",
+                )
+            )
+        accounted = sum(t["total_ms"] for k, t in log.timings_ms.items() if k not in SETUP_STAGES)
+        figures[f"unaccounted_ms_{name}"] = (loop_ms - accounted) / sim_s
+    figures["stage_ms"] = stage_ms
+    res.figures = figures
+    res.notes.append(
+        f"world {spec.name}, seed {args.seed}, map {args.map}; stage times are wall "
+        "milliseconds per simulated second of the loop; the loop's RTF excludes setting up "
+        "(nets, map, roadmap, scene)"
+    )
+    return res

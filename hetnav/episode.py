@@ -1,0 +1,1052 @@
+"""The closed loop: one navigation episode through a world with obstacles the map never saw.
+
+The paper's Sect. 3.4 experiment, in any world:
+
+1. **Initial map**: by SLAM from an exploration drive (cached per world,
+   :mod:`hetnav.mapping.cache`), the ground-truth LiDAR-plane map, or nothing.
+2. **Global plan** on the generalized Voronoi roadmap of that map (Fig. 9).
+3. **New obstacles** emerge on or near the planned path (:mod:`hetnav.worldgen.placement`).
+4. Every control step (10 Hz): **localization** (AMCL on the map from the scan and the wheel
+   odometry), **perception** by the sensor configuration (below), **costmap** update with the
+   believed obstacles, **replanning** when a new obstacle within 2 m blocks the path
+   (Fig. 10), and **pure pursuit** on the estimated pose.
+
+Sensor configurations run through the same loop and the same tracker
+(:class:`hetnav.fusion.HeterogeneousFusion`): ``lidar`` feeds it scans only, ``camera``
+camera objects only, ``fusion`` both (the paper's method), ``oracle`` skips perception and
+stamps the true footprints of the new obstacles within range (the upper bound), ``none``
+perceives nothing. The camera's stages are the trained segmentation and depth nets, or the
+named stand-ins (ground-truth labels, the depth-noise model, ground-truth depth), and the log
+lists every stand-in used.
+
+Everything is judged against the ground truth, never against what the stack believes:
+collisions are the simulator's (the robot's whole body against all geometry in 3D,
+independent of the sensors), success is the true pose within ``goal_tolerance_m`` of the
+goal. Outcomes and causes:
+
+=================== ===================================================================
+outcome             when
+=================== ===================================================================
+success             the true pose reached the goal, no collision
+collision           the body touched geometry
+timeout             the time limit passed
+localization_lost   AMCL flagged the belief lost for ``lost_updates`` updates, or the
+                    robot stopped at a believed goal that is not the true one
+no_path             no plan could be found (at the start, or for ``no_path_patience_s``)
+=================== ===================================================================
+
+A failure's ``cause`` is one of :data:`CAUSES`: ``perception_miss`` (a collision with a new
+obstacle no belief ever lay on: at least :data:`MATCH_SHARE` of a belief's points within
+:data:`MATCH_DISTANCE_M` of its true shape), ``localization`` (the estimate was off by more
+than :data:`LOCALIZATION_FAULT_M` at the time, or by more than the room the path in force
+left, or lost), ``planning`` (no path, or the path in force ran through the true geometry),
+``control`` (the path was clear and the estimate good, but the body touched geometry while
+following it), ``timeout``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import defaultdict
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hetnav.config import EpisodeConfig, FusionConfig, PlannerConfig, SimConfig
+from hetnav.errors import PlanningError
+from hetnav.types import OccupancyGrid, Pose2D
+from hetnav.worldgen.spec import Obstacle, WorldSpec
+
+__all__ = [
+    "CAUSES",
+    "LOCALIZATION_FAULT_M",
+    "OUTCOMES",
+    "EpisodeLog",
+    "decode_map",
+    "encode_map",
+    "run_episode",
+]
+
+OUTCOMES = ("success", "collision", "timeout", "localization_lost", "no_path")
+CAUSES = ("perception_miss", "localization", "planning", "control", "timeout")
+#: an estimate this far off the true pose makes localization the cause of a failure [m]
+LOCALIZATION_FAULT_M = 0.20
+#: a belief lies on an obstacle when at least MATCH_SHARE of its points come within
+#: MATCH_DISTANCE_M of the obstacle's true shape [m]
+MATCH_DISTANCE_M = 0.15
+MATCH_SHARE = 0.5
+#: obstacle localization error is sampled while the obstacle is this close [m]
+LOCALIZATION_SAMPLE_RANGE_M = 6.0
+#: a replan from inside an inflated footprint starts from the nearest free cell this close [m]
+ESCAPE_M = 0.5
+#: scan points this close to the map are the map's, under AMCL's pose error [m]
+STATIC_TOLERANCE_M = 0.15
+#: fusion drops camera points in the scan plane's ROI this much in front of the LiDAR's
+#: return on their beam (:func:`hetnav.fusion.fuser.carve_free_space`) [m]
+CARVE_MARGIN_M = 0.10
+#: AMCL's particle cap when tracking from the known start
+TRACKING_MAX_PARTICLES = 2000
+#: log version, bumped when fields change meaning
+LOG_VERSION = 1
+
+
+# -- the log ----------------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodeLog:
+    """Everything an episode recorded, JSON-serialisable (:meth:`to_dict`, :meth:`save`).
+
+    Scalars first (what a results line carries), then the detail: ``trajectory`` (per step
+    ``t``, true pose, estimated pose, command, true clearance), ``plans`` (the initial plan
+    and every replan with its reason and points), ``obstacles`` (per new obstacle: its spec,
+    whether it reaches into the body band, detection time and distance, localization error),
+    ``tracks`` (the final beliefs against the ground truth), ``map_grid`` (the initial map,
+    trinary, zlib-compressed and base64-encoded: :func:`decode_map`), ``roadmap`` (its edges'
+    polylines), ``timings_ms`` (per stage: total and per call), ``stand_ins`` and ``notes``.
+    """
+
+    world: str
+    seed: int
+    config: str
+    success: bool = False
+    collision: bool = False
+    outcome: str = "timeout"
+    cause: str | None = None
+    cause_detail: str = ""
+    spl: float = 0.0
+    barn_score: float = 0.0
+    path_length_m: float = 0.0
+    shortest_path_m: float = math.nan
+    time_s: float = 0.0
+    min_clearance_m: float = math.nan
+    mean_clearance_m: float = math.nan
+    collisions: int = 0
+    collided_with: int | None = None  # what the body touched: -1 a wall, else obstacle index
+    replans: int = 0
+    amcl_rmse_m: float = math.nan
+    amcl_max_m: float = math.nan
+    perception_gap_m: float = math.nan
+    perception_overestimate_m: float = math.nan
+    obstacle_error_m: float = math.nan
+    detected: int = 0
+    new_obstacles: int = 0
+    settings: dict[str, Any] = field(default_factory=dict)
+    map: dict[str, Any] = field(default_factory=dict)
+    stand_ins: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    start: list[float] = field(default_factory=list)
+    goal: list[float] = field(default_factory=list)
+    obstacles: list[dict[str, Any]] = field(default_factory=list)
+    map_grid: dict[str, Any] = field(default_factory=dict)
+    roadmap: list[list[list[float]]] = field(default_factory=list)
+    plans: list[dict[str, Any]] = field(default_factory=list)
+    tracks: list[dict[str, Any]] = field(default_factory=list)
+    trajectory: dict[str, list] = field(default_factory=dict)
+    timings_ms: dict[str, dict[str, float]] = field(default_factory=dict)
+    wall_s: float = 0.0
+    loop_wall_s: float = 0.0
+    version: int = LOG_VERSION
+
+    #: keys that hold wall-clock measurements (excluded from determinism comparisons)
+    TIMING_KEYS = ("timings_ms", "wall_s", "loop_wall_s", "map")
+
+    def to_dict(self, *, timings: bool = True) -> dict[str, Any]:
+        d = asdict(self)
+        if not timings:
+            for k in self.TIMING_KEYS:
+                d.pop(k, None)
+        return _jsonable(d)
+
+    def summary(self) -> dict[str, Any]:
+        """The scalars (one line of a suite's ``results.jsonl``)."""
+        d = self.to_dict()
+        return {k: v for k, v in d.items() if not isinstance(v, dict | list) or k == "stand_ins"}
+
+    def summary_line(self) -> str:
+        s = (
+            f"{self.world} seed {self.seed} {self.config}: {self.outcome}"
+            + (f" ({self.cause}: {self.cause_detail})" if self.cause else "")
+            + f" in {self.time_s:.1f} s, path {self.path_length_m:.2f} m"
+            f" (shortest {self.shortest_path_m:.2f}), SPL {self.spl:.3f},"
+            f" BARN {self.barn_score:.3f}, min clearance {self.min_clearance_m:.3f} m,"
+            f" {self.replans} replans, detected {self.detected}/{self.new_obstacles}"
+        )
+        return s
+
+    def save(self, path: str | Path) -> Path:
+        """Write the log as JSON atomically."""
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(f".{p.name}.tmp")
+        tmp.write_text(json.dumps(self.to_dict(), allow_nan=True) + "\n", encoding="utf-8")
+        tmp.replace(p)
+        return p
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EpisodeLog:
+        names = {f for f in cls.__dataclass_fields__}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+def encode_map(grid: OccupancyGrid) -> dict[str, Any]:
+    """A JSON-ready copy of a map: its trinary values (-1 unknown, 0 free, 1 occupied) as
+    zlib-compressed, base64-encoded int8 cells, with resolution and origin."""
+    import base64
+    import zlib
+
+    t = np.ascontiguousarray(grid.trinary(), dtype=np.int8)
+    return {
+        "resolution": grid.resolution,
+        "origin": [grid.origin.x, grid.origin.y],
+        "shape": list(t.shape),
+        "trinary": base64.b64encode(zlib.compress(t.tobytes(), 9)).decode("ascii"),
+    }
+
+
+def decode_map(d: dict[str, Any]) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """``(trinary (H, W) int8, resolution, (x0, y0))`` of :func:`encode_map`'s output."""
+    import base64
+    import zlib
+
+    h, w = (int(v) for v in d["shape"])
+    t = np.frombuffer(zlib.decompress(base64.b64decode(d["trinary"])), dtype=np.int8)
+    return t.reshape(h, w), float(d["resolution"]), (float(d["origin"][0]), float(d["origin"][1]))
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return v
+
+
+class _Timer:
+    """Wall time per stage."""
+
+    def __init__(self) -> None:
+        self.total: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
+
+    def add(self, stage: str, seconds: float, calls: int = 1) -> None:
+        self.total[stage] += seconds
+        self.calls[stage] += calls
+
+    def table(self) -> dict[str, dict[str, float]]:
+        return {
+            k: {
+                "total_ms": 1e3 * v,
+                "calls": self.calls[k],
+                "per_call_ms": 1e3 * v / max(self.calls[k], 1),
+            }
+            for k, v in sorted(self.total.items())
+        }
+
+
+# -- beliefs ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Belief:
+    """An obstacle the stack believes in: costmap key, body-band footprint points (world,
+    what is stamped), all its points (for matching it with the truth), sensors."""
+
+    key: str
+    footprint: np.ndarray
+    points: np.ndarray
+    xy: np.ndarray
+    sigma_m: float
+    lidar: bool
+    camera: bool
+    hits: int
+
+
+class _Perception:
+    """The sensor configuration's perception: ``step`` returns the current beliefs, or
+    ``None`` when nothing new was perceived this step."""
+
+    stand_ins: tuple[str, ...] = ()
+
+    def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
+        return None
+
+
+class _TrackerPerception(_Perception):
+    """``lidar``, ``camera`` or ``fusion``: the heterogeneous tracker fed by the sensors the
+    configuration has."""
+
+    def __init__(
+        self,
+        cfg: EpisodeConfig,
+        sim: SimConfig,
+        grid: OccupancyGrid,
+        rng: np.random.Generator,
+        models: dict[str, Any],
+    ) -> None:
+        from hetnav.fusion.fuser import HeterogeneousFusion
+        from hetnav.fusion.measurements import StaticMapFilter
+
+        self.cfg = cfg
+        self.sim = sim
+        # scan points within STATIC_TOLERANCE_M of the map are the map's: the estimated pose
+        # errs by a few centimetres (more at the far walls, through the heading)
+        self.fcfg = FusionConfig(
+            static_tolerance_m=STATIC_TOLERANCE_M, carve_margin_m=CARVE_MARGIN_M, drop_mapped=True
+        )
+        self.use_lidar = cfg.sensors in ("lidar", "fusion")
+        self.use_camera = cfg.sensors in ("camera", "fusion")
+        self.rng = rng
+        stand_ins = []
+        sigma = lambda r: 0.02  # noqa: E731 - ground-truth depth: the gridding's size
+        self.seg = self.depth = self.noise = None
+        if self.use_camera:
+            if cfg.segmentation == "trained":
+                self.seg = models["seg"]
+            else:
+                stand_ins.append("segmentation: ground-truth instance labels")
+            if cfg.depth == "trained":
+                self.depth = models["depth"]
+                sigma = self.depth.sigma_m
+            elif cfg.depth == "noise_model":
+                from hetnav.perception.depth_noise import DepthNoiseModel
+
+                self.noise = DepthNoiseModel()
+                sigma = self.noise.sigma_m
+                stand_ins.append("depth: calibrated noise model on ground-truth depth")
+            else:
+                stand_ins.append("depth: ground-truth depth")
+        self.stand_ins = tuple(stand_ins)
+        self.static = StaticMapFilter(grid, self.fcfg.static_tolerance_m)
+        self.tracker = HeterogeneousFusion(
+            self.fcfg,
+            sim.lidar,
+            sigma,
+            self.static,
+            camera_fov_rad=math.radians(sim.camera.hfov_deg),
+        )
+        self.T_base_camera = sim.camera.T_base_camera
+
+    def _objects(self, est: Pose2D, frame, timer: _Timer) -> list:
+        from hetnav.fusion.measurements import camera_objects
+        from hetnav.geometry import pose2d_to_transform
+        from hetnav.perception.segmentation import obstacle_instances
+
+        rgb = frame.rgb
+        t0 = time.perf_counter()
+        if self.seg is not None:
+            seg = self.seg(rgb)
+            inst = np.full(rgb.shape[:2], -1, dtype=np.int32)
+            for k, o in enumerate(obstacle_instances(seg.labels)):
+                inst[o.mask] = k
+        else:
+            inst = np.asarray(frame.instances, dtype=np.int32)
+        t1 = time.perf_counter()
+        timer.add("segmentation", t1 - t0)
+        if self.depth is not None:
+            depth = self.depth.predict(rgb)
+        elif self.noise is not None:
+            depth = self.noise.apply(frame.depth, frame.instances, self.rng)
+        else:
+            depth = frame.depth
+        t2 = time.perf_counter()
+        timer.add("depth", t2 - t1)
+        # the camera's pose as the stack believes it: the estimate, not the truth
+        T_wc = pose2d_to_transform(est.as_array()) @ self.T_base_camera
+        objs = camera_objects(
+            depth, inst, frame.intrinsics, T_wc, est, self.sim.lidar.T_base_lidar, self.fcfg
+        )
+        timer.add("pointcloud", time.perf_counter() - t2)
+        return objs
+
+    def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
+        scan = obs["scan"] if self.use_lidar else None
+        frame = info["camera_gt"] if self.use_camera else None
+        if scan is None and frame is None:
+            return None
+        objects = self._objects(est, frame, timer) if frame is not None else None
+        t0 = time.perf_counter()
+        out = self.tracker.update(t, est, scan, objects)
+        timer.add("fusion", time.perf_counter() - t0)
+        beliefs = []
+        for tr in out.tracks:
+            pts = tr.footprint
+            if tr.cloud is not None and len(tr.cloud):
+                pts = np.concatenate([pts, tr.cloud[:, :2]]) if len(pts) else tr.cloud[:, :2]
+            beliefs.append(
+                _Belief(
+                    f"track{tr.id}",
+                    tr.footprint,
+                    pts,
+                    np.asarray(tr.xy, dtype=np.float64),
+                    tr.sigma_m,
+                    tr.lidar,
+                    tr.camera,
+                    tr.hits,
+                )
+            )
+        return beliefs
+
+
+class _OraclePerception(_Perception):
+    """The true body-band footprints of the new obstacles within ``range_m`` of the robot."""
+
+    def __init__(self, truths: list[_Truth], range_m: float) -> None:
+        self.truths = truths
+        self.range_m = range_m
+        self.seen: set[int] = set()
+        self.stand_ins = ("perception: ground-truth footprints (oracle)",)
+
+    def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
+        pose: Pose2D = info["pose"]
+        xy = np.array([[pose.x, pose.y]])
+        new = False
+        for k, tr in enumerate(self.truths):
+            if k not in self.seen and float(tr.shape.signed_distance(xy)[0]) <= self.range_m:
+                self.seen.add(k)
+                new = True
+        if not new:
+            return None
+        out = []
+        for k in sorted(self.seen):
+            tr = self.truths[k]
+            fp, pts = tr.footprint_points, tr.points
+            out.append(_Belief(f"oracle{k}", fp, pts, pts.mean(axis=0), 0.0, True, True, 1 << 30))
+        return out
+
+
+# -- ground truth of the new obstacles -----------------------------------------------------------
+
+
+@dataclass
+class _Truth:
+    """One new obstacle, its true shape and what the episode learnt about it."""
+
+    index: int
+    obstacle: Obstacle
+    in_band: bool
+    shape: Any  # Shapes2D: the body-band cut (whole body when above the band)
+    points: np.ndarray  # cell centres covered by ``shape``
+    footprint_points: np.ndarray  # those of the body-band cut (what the oracle stamps)
+    bounds: tuple[np.ndarray, np.ndarray] = (np.zeros(2), np.zeros(2))  # of ``shape``
+    detected_t: float | None = None
+    detected_distance_m: float | None = None
+    detected_by: str = ""
+    errors: list[float] = field(default_factory=list)
+    camera_errors: list[float] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        o = self.obstacle
+        return {
+            "index": self.index,
+            "kind": o.kind,
+            "spec": o.to_dict(),
+            "z_min_m": o.z_min,
+            "z_max_m": o.z_max,
+            "in_band": self.in_band,
+            "detected": self.detected_t is not None,
+            "detection_time_s": self.detected_t,
+            "detection_distance_m": self.detected_distance_m,
+            "detected_by": self.detected_by,
+            "localization_error_m": float(np.mean(self.errors)) if self.errors else None,
+            "localization_samples": len(self.errors),
+        }
+
+
+def _truths(
+    spec: WorldSpec, new: tuple[Obstacle, ...], body: tuple[float, float], res: float
+) -> list[_Truth]:
+    from hetnav.worldgen.obstacles import obstacle_primitives
+    from hetnav.worldgen.placement import in_band
+
+    out = []
+    for k, o in enumerate(new):
+        idx = len(spec.obstacles) + k
+        prims = obstacle_primitives(o, idx)
+        inside = in_band(o, body)
+        shape = prims.band(*body) if inside else prims.band(-1e3, 1e3)
+        b = shape.bounds()
+        x0, y0 = float(b[:, 0].min()) - res, float(b[:, 1].min()) - res
+        w = int(math.ceil((float(b[:, 2].max()) - x0) / res)) + 2
+        h = int(math.ceil((float(b[:, 3].max()) - y0) / res)) + 2
+        iy, ix = np.nonzero(shape.rasterize(x0, y0, res, w, h))
+        pts = np.stack([x0 + (ix + 0.5) * res, y0 + (iy + 0.5) * res], axis=-1).reshape(-1, 2)
+        box = (b[:, :2].min(axis=0), b[:, 2:].max(axis=0))
+        out.append(_Truth(idx, o, inside, shape, pts, pts if inside else np.zeros((0, 2)), box))
+    return out
+
+
+# -- localization -------------------------------------------------------------------------------
+
+
+class _Localizer:
+    """AMCL on the map (known start or global), or wheel odometry from the known start."""
+
+    def __init__(self, mode: str, grid: OccupancyGrid, start: Pose2D, seed: int, sim: SimConfig):
+        self.mode = mode
+        self.start = start
+        self.amcl = None
+        self.lost_run = 0
+        if mode in ("amcl", "amcl_global"):
+            from hetnav.localization.amcl import Amcl
+            from hetnav.localization.evaluate import SIM_AMCL_CONFIG
+            from hetnav.rng import stream
+
+            lidar = sim.lidar
+            # tracking from a known start needs no 40000 particles (nav2 caps it at 2000), nor
+            # random injection (nav2's default: off): obstacles the map never saw lower the
+            # scan likelihood, and injected samples then pull the belief to a wrong place.
+            # A global start needs both, to cover the map and to recover.
+            amcl_cfg = (
+                replace(
+                    SIM_AMCL_CONFIG,
+                    max_particles=TRACKING_MAX_PARTICLES,
+                    recovery_alpha_slow=0.0,
+                    recovery_alpha_fast=0.0,
+                )
+                if mode == "amcl"
+                else SIM_AMCL_CONFIG
+            )
+            self.amcl = Amcl(
+                grid,
+                amcl_cfg,
+                rng=stream(seed, "particles"),
+                laser_pose=Pose2D(lidar.x_m, 0.0, 0.0),
+            )
+            if mode == "amcl":
+                self.amcl.initialize(start)
+            else:
+                self.amcl.initialize_global()
+
+    def update(self, obs: dict) -> tuple[Pose2D, bool]:
+        """The estimated pose at this step and whether the belief is flagged lost."""
+        odom: Pose2D = obs["odom"].pose
+        if self.amcl is None:
+            c, s = math.cos(self.start.theta), math.sin(self.start.theta)
+            return (
+                Pose2D(
+                    self.start.x + c * odom.x - s * odom.y,
+                    self.start.y + s * odom.x + c * odom.y,
+                    self.start.theta + odom.theta,
+                ),
+                False,
+            )
+        if obs["scan"] is not None and self.amcl.update(odom, obs["scan"]):
+            self.lost_run = self.lost_run + 1 if self.amcl.estimate().lost else 0
+        est = self.amcl.pose_at(odom)
+        return est, self.amcl.estimate().lost
+
+    def converged(self) -> bool:
+        if self.amcl is None:
+            return True
+        e = self.amcl.estimate()
+        return (not e.lost) and e.std_xy_m < 0.15
+
+
+# -- the episode ----------------------------------------------------------------------------------
+
+
+def _load_models(cfg: EpisodeConfig, models: dict[str, Any] | None) -> dict[str, Any]:
+    out = dict(models or {})
+    if cfg.uses_camera and cfg.segmentation == "trained" and "seg" not in out:
+        from hetnav.perception.segmentation import Segmenter
+
+        out["seg"] = Segmenter.load()
+    if cfg.uses_camera and cfg.depth == "trained" and "depth" not in out:
+        from hetnav.perception.depth import DepthModel
+
+        out["depth"] = DepthModel.load()
+    return out
+
+
+def _plan_record(t: float, reason: str, planner: str, points: np.ndarray | None) -> dict:
+    pts = [] if points is None else np.asarray(points, dtype=np.float64).round(4).tolist()
+    return {"t": round(t, 6), "reason": reason, "planner": planner, "points": pts}
+
+
+def run_episode(
+    world: WorldSpec | str | Path,
+    config: EpisodeConfig | None = None,
+    seed: int = 0,
+    *,
+    obstacles: tuple[Obstacle, ...] | None = None,
+    sim: SimConfig | None = None,
+    cache_dir: str | Path | None = None,
+    models: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> EpisodeLog:
+    """Run one closed-loop episode and return its log (module docstring).
+
+    Parameters
+    ----------
+    world : the world (spec or JSON path)
+    config : EpisodeConfig (sensor configuration, map, localization, camera stages)
+    seed : the episode seed: obstacle placement, sensor and motion noise, particles
+    obstacles : the new obstacles to place instead of drawing them on the path
+    sim : simulator settings (the camera's size is the config's)
+    cache_dir : where SLAM maps are cached (default :func:`hetnav.mapping.cache.default_cache_dir`)
+    models : loaded ``{"seg": Segmenter, "depth": DepthModel}`` to reuse across episodes
+    """
+    from hetnav.control import PurePursuit
+    from hetnav.mapping.cache import initial_map
+    from hetnav.metrics import barn_score, path_length_m, pose_errors, spl
+    from hetnav.planning.costmap import Costmap
+    from hetnav.planning.replan import Replanner
+    from hetnav.planning.voronoi import build_roadmap
+    from hetnav.rng import stream
+    from hetnav.sim import NavEnv
+    from hetnav.worldgen.placement import ground_truth_path, place_on_path
+
+    wall0 = time.perf_counter()
+    spec = world if isinstance(world, WorldSpec) else WorldSpec.load(world)
+    cfg = config if config is not None else EpisodeConfig()
+    base = sim if sim is not None else SimConfig()
+    simcfg = replace(
+        base,
+        camera=replace(base.camera, width=cfg.camera_width, height=cfg.camera_height),
+        render_camera=cfg.uses_camera,
+        render_stereo=False,
+    )
+    rc = simcfg.robot
+    body = (0.0, rc.height_m)
+    timer = _Timer()
+    log = EpisodeLog(world=spec.name, seed=int(seed), config=cfg.sensors)
+    log.settings = asdict(cfg)
+    log.start = spec.start.as_array().tolist()
+    log.goal = [spec.goal.x, spec.goal.y]
+
+    # 1. the initial map
+    t0 = time.perf_counter()
+    grid, minfo = initial_map(
+        spec, cfg.map, sim=replace(simcfg, render_camera=False), cache_dir=cache_dir
+    )
+    timer.add("map", time.perf_counter() - t0)
+    log.map = asdict(minfo)
+    if minfo.source == "ground_truth":
+        log.stand_ins.append(
+            "map: ground-truth LiDAR-plane map" + (f" ({minfo.note})" if minfo.note else "")
+        )
+    models = _load_models(cfg, models)
+
+    # 2. the global plan on the Voronoi roadmap
+    pcfg = PlannerConfig(robot_radius_m=rc.radius_m)
+    costmap = Costmap(grid, pcfg)
+    start_xy = np.array([spec.start.x, spec.start.y])
+    goal_xy = np.array([spec.goal.x, spec.goal.y])
+    t0 = time.perf_counter()
+    log.map_grid = encode_map(grid)
+    try:
+        roadmap = build_roadmap(costmap)
+        log.roadmap = [np.asarray(p).round(3).tolist() for p in roadmap.roadmap.edge_points]
+        plan = roadmap.plan(start_xy, goal_xy)
+        path = plan.path
+        log.plans.append(_plan_record(0.0, "initial plan", plan.planner, path.points))
+        plan_error = ""
+    except PlanningError as exc:
+        path, plan_error = None, str(exc)
+    timer.add("initial_plan", time.perf_counter() - t0)
+
+    # 3. the new obstacles, on the planned path
+    rng_world = stream(int(seed), "world")
+    if obstacles is not None:
+        new = tuple(obstacles)
+    elif path is not None and cfg.new_obstacles > 0:
+        kinds = [
+            cfg.kinds[(seed * cfg.new_obstacles + k) % len(cfg.kinds)]
+            for k in range(cfg.new_obstacles)
+        ]
+        placed = place_on_path(
+            spec,
+            path.points,
+            kinds,
+            rng_world,
+            robot_radius_m=rc.radius_m,
+            body_band=body,
+            lateral_max_m=cfg.lateral_max_m,
+            min_gap_m=cfg.min_gap_m,
+        )
+        new = placed.obstacles
+        log.notes.extend(placed.notes)
+    else:
+        new = ()
+    truths = _truths(spec, new, body, grid.resolution)
+    log.new_obstacles = len(truths)
+    gt_path = ground_truth_path(spec, new, rc.radius_m, body)
+    log.shortest_path_m = gt_path.length_m if gt_path is not None else math.nan
+    timeout_s = cfg.timeout_s or 40.0 + 3.0 * (
+        (gt_path.length_m if gt_path is not None else 50.0) / rc.v_max
+    )
+
+    if path is None:
+        log.outcome, log.cause = "no_path", "planning"
+        log.cause_detail = f"no initial plan on the map: {plan_error}"
+        log.obstacles = [tr.to_dict() for tr in truths]
+        log.timings_ms = timer.table()
+        log.wall_s = time.perf_counter() - wall0
+        return log
+
+    # 4. the loop
+    traj: dict[str, list] = {k: [] for k in ("t", "truth", "estimate", "cmd", "clearance_m")}
+    with NavEnv(spec, simcfg, goal_tolerance_m=cfg.goal_tolerance_m) as env:
+        obs, info = env.reset(seed=int(seed), options={"obstacles": list(new)})
+        sensor0_s, sensor0_n = dict(env.sensor_time_s), dict(env.sensor_calls)
+        loc = _Localizer(cfg.localization, grid, spec.start, int(seed), simcfg)
+        if cfg.sensors == "oracle":
+            perception: _Perception = _OraclePerception(truths, cfg.oracle_range_m)
+        elif cfg.sensors == "none":
+            perception = _Perception()
+        else:
+            perception = _TrackerPerception(
+                cfg, simcfg, grid, stream(int(seed), "perception"), models
+            )
+        log.stand_ins.extend(perception.stand_ins)
+        replanner = Replanner(costmap, escape_m=ESCAPE_M)
+        follower = PurePursuit(path.points)
+        stamped: dict[str, set[int]] = {}
+        stamped_xy: np.ndarray | None = None  # centres of the stamped cells
+        xy_version = -1
+        beliefs: list[_Belief] = []
+        gap: list[float] = []
+        over: list[float] = []
+        no_path_since: float | None = None
+        waiting = False  # no path for now: stand still
+        settling = cfg.localization == "amcl_global"
+        outcome = cause = None
+        detail = ""
+        steps_max = int(math.ceil(timeout_s / rc.dt_s))
+        perceive_every = max(1, round(1.0 / (simcfg.camera.rate_hz * rc.dt_s)))
+        loop0 = time.perf_counter()
+        for step in range(steps_max + 1):
+            t = env.time
+            pose: Pose2D = info["pose"]
+            t0 = time.perf_counter()
+            est, lost = loc.update(obs)
+            timer.add("localization", time.perf_counter() - t0)
+            traj["t"].append(t)
+            traj["truth"].append(pose.as_array().round(6).tolist())
+            traj["estimate"].append(est.as_array().round(6).tolist())
+            traj["clearance_m"].append(round(float(info["clearance_m"]), 6))
+            if loc.lost_run >= cfg.lost_updates:
+                outcome, cause = "localization_lost", "localization"
+                detail = f"AMCL flagged lost for {loc.lost_run} updates"
+                traj["cmd"].append([0.0, 0.0])
+                break
+
+            # perception and the costmap, at the camera's rate in every configuration
+            perceive = step % perceive_every == 0
+            got = perception.step(t, est, obs, info, timer) if perceive else None
+            if got is not None:
+                beliefs = got
+                t0 = time.perf_counter()
+                live = {b.key for b in beliefs if b.hits >= cfg.min_track_hits}
+                for key in [k for k in stamped if k not in live]:
+                    costmap.clear(key)
+                    del stamped[key]
+                for b in beliefs:
+                    if b.key not in live or not len(b.footprint):
+                        continue
+                    # restamped only when its cells change (noisy returns that land in
+                    # the cells it holds change nothing, and cost nothing)
+                    cells = _cell_set(grid, b.footprint)
+                    if stamped.get(b.key) == cells:
+                        continue
+                    costmap.stamp_cells(b.key, _cells_array(cells, grid.width))
+                    stamped[b.key] = cells
+                timer.add("costmap", time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                _score_beliefs(truths, beliefs, pose, est, t, cfg.sensors, rc.radius_m)
+                timer.add("scoring", time.perf_counter() - t0)
+
+            # what the stack believes about its clearance, against the truth
+            if stamped_xy is None or xy_version != costmap.version:
+                xy_version = costmap.version
+                keys = costmap.keys()
+                cells_all = [costmap.footprint_cells(k) for k in keys]
+                stamped_xy = (
+                    grid.cell_to_world(np.concatenate(cells_all))
+                    if sum(len(c) for c in cells_all)
+                    else np.zeros((0, 2))
+                )
+            believed = _believed_clearance(costmap, stamped_xy, est) - rc.radius_m
+            true_c = float(info["clearance_m"])
+            if math.isfinite(believed) and math.isfinite(true_c):
+                gap.append(abs(believed - true_c))
+                over.append(believed - true_c)
+
+            # planning
+            cmd = (0.0, 0.0)
+            if settling:
+                if loc.converged() or t >= cfg.global_settle_s:
+                    settling = False
+                    t0 = time.perf_counter()
+                    try:
+                        p2 = build_roadmap(costmap).plan(np.array([est.x, est.y]), goal_xy)
+                        path = p2.path
+                        follower.set_path(path.points)
+                        log.plans.append(
+                            _plan_record(
+                                t,
+                                "plan from the converged global estimate",
+                                p2.planner,
+                                path.points,
+                            )
+                        )
+                    except PlanningError as exc:
+                        outcome, cause, detail = "no_path", "planning", str(exc)
+                    timer.add("planning", time.perf_counter() - t0)
+                    if outcome:
+                        traj["cmd"].append([0.0, 0.0])
+                        break
+                else:
+                    cmd = (0.0, 0.6 * rc.w_max)
+            if not settling and perceive:
+                t0 = time.perf_counter()
+                dec = replanner.update(path, est)
+                timer.add("planning", time.perf_counter() - t0)
+                waiting = dec.replan and dec.path is None
+                if dec.replan:
+                    if dec.path is None:
+                        no_path_since = t if no_path_since is None else no_path_since
+                        if t - no_path_since >= cfg.no_path_patience_s:
+                            outcome, cause = "no_path", "planning"
+                            detail = f"{dec.reason}: {dec.error}"
+                            traj["cmd"].append([0.0, 0.0])
+                            break
+                    else:
+                        no_path_since = None
+                        path = dec.path
+                        follower.set_path(path.points)
+                        log.replans += 1
+                        log.plans.append(_plan_record(t, dec.reason, dec.planner, path.points))
+                        if log.replans > cfg.max_replans:
+                            outcome, cause = "timeout", "planning"
+                            detail = f"more than {cfg.max_replans} replans"
+                            traj["cmd"].append([0.0, 0.0])
+                            break
+            if not settling:
+                t0 = time.perf_counter()
+                if waiting:
+                    cmd = (0.0, 0.0)  # wait for the beliefs to change
+                elif follower.done(est):
+                    outcome, cause = "localization_lost", "localization"
+                    d = math.hypot(pose.x - goal_xy[0], pose.y - goal_xy[1])
+                    detail = f"stopped at the believed goal, {d:.2f} m from the true one"
+                    traj["cmd"].append([0.0, 0.0])
+                    timer.add("control", time.perf_counter() - t0)
+                    break
+                else:
+                    cmd = follower.command(est)
+                timer.add("control", time.perf_counter() - t0)
+            traj["cmd"].append([round(float(cmd[0]), 6), round(float(cmd[1]), 6)])
+            if len(traj["t"]) > steps_max:
+                outcome, cause = "timeout", "timeout"
+                detail = f"the goal was not reached within {timeout_s:.0f} s"
+                break
+
+            # act; the simulator judges
+            t0 = time.perf_counter()
+            obs, _, _, _, info = env.step(cmd)
+            timer.add("simulation", time.perf_counter() - t0)
+            if info["collision"]:
+                log.collisions += 1
+                log.collided_with = int(info.get("nearest_owner", -1))
+                outcome = "collision"
+                cause, detail = _collision_cause(
+                    truths, info, est, path, costmap, spec, rc.radius_m, env
+                )
+                traj["t"].append(env.time)
+                traj["truth"].append(info["pose"].as_array().round(6).tolist())
+                traj["estimate"].append(est.as_array().round(6).tolist())
+                traj["clearance_m"].append(round(float(info["clearance_m"]), 6))
+                traj["cmd"].append([0.0, 0.0])
+                break
+            if info["reached_goal"]:
+                outcome = "success"
+                traj["t"].append(env.time)
+                traj["truth"].append(info["pose"].as_array().round(6).tolist())
+                est_end, _ = loc.update(obs)
+                traj["estimate"].append(est_end.as_array().round(6).tolist())
+                traj["clearance_m"].append(round(float(info["clearance_m"]), 6))
+                traj["cmd"].append([0.0, 0.0])
+                break
+        log.loop_wall_s = time.perf_counter() - loop0
+        sensor_s = {k: v - sensor0_s[k] for k, v in env.sensor_time_s.items()}
+        sensor_n = {k: v - sensor0_n[k] for k, v in env.sensor_calls.items()}
+    # the simulator's own sensor time inside ``step``, split out of the simulation stage
+    for k in ("scan", "render"):
+        if sensor_n[k]:
+            timer.add(f"sim_{k}", sensor_s[k], sensor_n[k])
+            timer.total["simulation"] -= sensor_s[k]
+
+    # 5. the figures
+    log.outcome = outcome or "timeout"
+    log.cause = None if log.outcome == "success" else (cause or "timeout")
+    log.cause_detail = detail
+    log.success = log.outcome == "success"
+    log.collision = log.outcome == "collision"
+    truth_xy = np.asarray(traj["truth"], dtype=np.float64).reshape(-1, 3)
+    est_xy = np.asarray(traj["estimate"], dtype=np.float64).reshape(-1, 3)
+    log.time_s = float(traj["t"][-1]) if traj["t"] else 0.0
+    log.path_length_m = path_length_m(truth_xy[:, :2])
+    clear = np.asarray(traj["clearance_m"], dtype=np.float64)
+    if clear.size:
+        log.min_clearance_m = float(clear.min())
+        log.mean_clearance_m = float(clear.mean())
+    e_xy, _ = pose_errors(est_xy, truth_xy)
+    if e_xy.size:
+        log.amcl_rmse_m = float(np.sqrt(np.mean(e_xy**2)))
+        log.amcl_max_m = float(e_xy.max())
+    if gap:
+        log.perception_gap_m = float(np.mean(gap))
+        log.perception_overestimate_m = float(np.max(over))
+    errs = [e for tr in truths for e in tr.errors]
+    log.obstacle_error_m = float(np.mean(errs)) if errs else math.nan
+    log.detected = sum(tr.detected_t is not None for tr in truths)
+    ok_len = math.isfinite(log.shortest_path_m) and log.shortest_path_m > 0
+    log.spl = spl(log.success, log.shortest_path_m, log.path_length_m) if ok_len else 0.0
+    log.barn_score = barn_score(log.success, log.shortest_path_m, log.time_s) if ok_len else 0.0
+    log.obstacles = [tr.to_dict() for tr in truths]
+    log.tracks = [_track_record(b, truths) for b in beliefs]
+    log.trajectory = traj
+    log.timings_ms = timer.table()
+    log.wall_s = time.perf_counter() - wall0
+    return log
+
+
+def _cell_set(grid: OccupancyGrid, xy: np.ndarray) -> set[int]:
+    """Flat indices ``iy * W + ix`` of the in-bounds cells holding points ``xy (N, 2)``."""
+    c = grid.world_to_cell(xy)
+    c = c[grid.in_bounds(c)]
+    return set((c[:, 1] * grid.width + c[:, 0]).tolist())
+
+
+def _cells_array(cells: set[int], width: int) -> np.ndarray:
+    flat = np.fromiter(sorted(cells), dtype=np.int64, count=len(cells))
+    return np.stack([flat % width, flat // width], axis=-1)
+
+
+def _believed_clearance(costmap, stamped_xy: np.ndarray, est: Pose2D) -> float:
+    """Distance [m] from the estimated position to the nearest lethal cell centre the stack
+    knows of (static map or stamped beliefs)."""
+    grid = costmap.grid
+    cell = grid.world_to_cell(np.array([est.x, est.y]))
+    if not grid.in_bounds(cell):
+        return math.nan
+    d = float(costmap.static_distance_m[cell[1], cell[0]])
+    if len(stamped_xy):
+        c = grid.cell_to_world(cell)
+        d = min(d, float(np.min(np.hypot(stamped_xy[:, 0] - c[0], stamped_xy[:, 1] - c[1]))))
+    return d
+
+
+def _score_beliefs(
+    truths: list[_Truth],
+    beliefs: list[_Belief],
+    pose: Pose2D,
+    est: Pose2D,
+    t: float,
+    sensors: str,
+    radius_m: float,
+) -> None:
+    """Detection and localization error of each new obstacle against the beliefs."""
+    if not truths or not beliefs:
+        return
+    xy_true = np.array([[pose.x, pose.y]])
+    xy_est = np.array([est.x, est.y])
+    for tr in truths:
+        on = [b for b in beliefs if len(b.points) and _on(b, tr)]
+        if not on:
+            continue
+        true_d = float(tr.shape.signed_distance(xy_true)[0])
+        if tr.detected_t is None:
+            tr.detected_t = float(t)
+            tr.detected_distance_m = max(true_d - radius_m, 0.0)
+            b = on[0]
+            tr.detected_by = (
+                "+".join(n for n, f in (("lidar", b.lidar), ("camera", b.camera)) if f) or sensors
+            )
+        if true_d <= LOCALIZATION_SAMPLE_RANGE_M:
+            pts = np.concatenate([b.points for b in on])
+            believed = float(np.min(np.hypot(pts[:, 0] - xy_est[0], pts[:, 1] - xy_est[1])))
+            tr.errors.append(abs(believed - true_d))
+
+
+def _on(b: _Belief, tr: _Truth) -> bool:
+    lo, hi = tr.bounds
+    p = b.points
+    if len(p) < 2 and not b.camera:
+        return False  # one stray return is not a detection
+    near = np.all((p >= lo - MATCH_DISTANCE_M) & (p <= hi + MATCH_DISTANCE_M), axis=1)
+    if near.sum() < MATCH_SHARE * len(p):
+        return False
+    close = tr.shape.signed_distance(p[near]) <= MATCH_DISTANCE_M
+    return bool(close.sum() >= max(MATCH_SHARE * len(p), 1))
+
+
+def _track_record(b: _Belief, truths: list[_Truth]) -> dict[str, Any]:
+    match = None
+    err = None
+    for tr in truths:
+        if len(b.points) and _on(b, tr):
+            match = tr.index
+            err = float(tr.shape.signed_distance(b.xy[None])[0])
+            break
+    return {
+        "key": b.key,
+        "xy": b.xy.round(4).tolist(),
+        "sigma_m": b.sigma_m,
+        "lidar": b.lidar,
+        "camera": b.camera,
+        "hits": b.hits,
+        "points": int(len(b.points)),
+        "footprint": np.unique(np.round(b.footprint, 2), axis=0).tolist()
+        if len(b.footprint)
+        else [],
+        "obstacle": match,
+        "distance_to_obstacle_m": err,
+    }
+
+
+def _collision_cause(truths, info, est, path, costmap, spec, radius_m, env) -> tuple[str, str]:
+    """Why the body touched geometry (module docstring)."""
+    pose: Pose2D = info["pose"]
+    owner = int(info.get("nearest_owner", -1))
+    e = math.hypot(est.x - pose.x, est.y - pose.y)
+    what = "a wall" if owner < 0 else f"obstacle {owner}"
+    hit = next((tr for tr in truths if tr.index == owner), None)
+    if hit is not None:
+        o = hit.obstacle
+        what = f"new obstacle {owner} ({o.kind}, {o.z_min:.2f}-{o.z_max:.2f} m)"
+        if hit.detected_t is None:
+            return "perception_miss", f"hit {what}, which no belief ever lay on"
+    elif owner >= 0:
+        what = f"mapped obstacle {owner} ({spec.obstacles[owner].kind})"
+    if e > LOCALIZATION_FAULT_M:
+        return "localization", f"hit {what} with the estimate {e:.2f} m off"
+    # did the path in force run through the true geometry, and by how much did it clear it?
+    from hetnav.planning.replan import densify, remaining_path
+
+    pts, _ = densify(remaining_path(path.points, np.array([est.x, est.y])), 0.05)
+    d = env.body.shapes.signed_distance(pts[: min(len(pts), 40)])
+    if len(d) and float(d.min()) < radius_m:
+        return "planning", f"hit {what}: the path in force ran {float(d.min()):.2f} m from it"
+    margin = float(d.min()) - radius_m if len(d) else math.inf
+    if e >= margin:
+        return (
+            "localization",
+            f"hit {what}: the estimate was {e:.2f} m off, more than the path's "
+            f"{margin:.2f} m of room",
+        )
+    return "control", f"hit {what} while following a clear path"

@@ -1,0 +1,127 @@
+"""The picture of one episode (the paper's Fig. 10): the initial map and its roadmap, the
+initial and the replanned paths, the new obstacles as they really were, what the stack
+believed about them, and the true and estimated trajectories."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hetnav.report.plotting import plt, save_figure
+from hetnav.report.worldplot import KIND_COLOURS
+
+__all__ = ["plot_episode"]
+
+
+def _footprint(o: dict[str, Any]) -> np.ndarray:
+    """The corners of an obstacle's footprint rectangle ``(5, 2)`` (closed)."""
+    c, s = np.cos(o["yaw"]), np.sin(o["yaw"])
+    hl, hw = o["length"] / 2, o["width"] / 2
+    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw], [hl, hw]])
+    return np.array([o["x"], o["y"]]) + local @ np.array([[c, s], [-s, c]])
+
+
+def plot_episode(log: Any, out: str | Path, *, title: str | None = None) -> Path:
+    """Draw an :class:`~hetnav.episode.EpisodeLog` (or its dict) into ``out`` (PNG)."""
+    from hetnav.episode import decode_map
+
+    d = log if isinstance(log, dict) else log.to_dict()
+    fig, ax = plt.subplots(figsize=(9, 8))
+    if d.get("map_grid"):
+        t, res, (x0, y0) = decode_map(d["map_grid"])
+        img = np.full(t.shape + (3,), 1.0)
+        img[t == -1] = 0.8
+        img[t == 1] = 0.0
+        h, w = t.shape
+        ax.imshow(
+            img,
+            origin="lower",
+            extent=(x0, x0 + w * res, y0, y0 + h * res),
+            interpolation="nearest",
+        )
+    for k, edge in enumerate(d.get("roadmap", [])):
+        e = np.asarray(edge)
+        if len(e) > 1:
+            ax.plot(
+                e[:, 0],
+                e[:, 1],
+                color="tab:cyan",
+                lw=0.6,
+                alpha=0.6,
+                label="Voronoi roadmap" if k == 0 else None,
+            )
+    for k, p in enumerate(d.get("plans", [])):
+        pts = np.asarray(p["points"])
+        if len(pts) < 2:
+            continue
+        if k == 0:
+            ax.plot(pts[:, 0], pts[:, 1], "--", color="tab:blue", lw=1.6, label="initial path")
+        else:
+            ax.plot(
+                pts[:, 0],
+                pts[:, 1],
+                "-",
+                color="tab:orange",
+                lw=1.0,
+                alpha=0.8,
+                label="replanned path" if k == 1 else None,
+            )
+    for o in d.get("obstacles", []):
+        spec = o["spec"]
+        fp = _footprint(spec)
+        colour = KIND_COLOURS.get(o["kind"], "tab:red")
+        ax.fill(fp[:, 0], fp[:, 1], color=colour, alpha=0.45 if o["in_band"] else 0.15)
+        ax.plot(fp[:, 0], fp[:, 1], color=colour, lw=1.2)
+        mark = "seen" if o["detected"] else "missed"
+        ax.annotate(
+            f"{o['kind']} {o['z_min_m']:.2f}-{o['z_max_m']:.2f} m ({mark})",
+            (spec["x"], spec["y"]),
+            fontsize=7,
+            xytext=(4, 4),
+            textcoords="offset points",
+        )
+    for k, tr in enumerate(d.get("tracks", [])):
+        fp = np.asarray(tr.get("footprint", []), dtype=np.float64).reshape(-1, 2)
+        if len(fp):
+            ax.plot(
+                fp[:, 0],
+                fp[:, 1],
+                ",",
+                color="tab:red",
+                alpha=0.7,
+                label="believed footprints" if k == 0 else None,
+            )
+        xy = tr["xy"]
+        col = (
+            "tab:green"
+            if tr["lidar"] and tr["camera"]
+            else ("tab:purple" if tr["camera"] else "tab:gray")
+        )
+        ax.plot(xy[0], xy[1], "x", color=col, ms=4, label=None)
+    traj = d.get("trajectory", {})
+    truth = np.asarray(traj.get("truth", []), dtype=np.float64).reshape(-1, 3)
+    est = np.asarray(traj.get("estimate", []), dtype=np.float64).reshape(-1, 3)
+    if len(truth):
+        ax.plot(truth[:, 0], truth[:, 1], "-", color="k", lw=1.4, label="true trajectory")
+    if len(est):
+        ax.plot(est[:, 0], est[:, 1], ":", color="tab:green", lw=1.2, label="AMCL estimate")
+    s, g = d.get("start", []), d.get("goal", [])
+    if s:
+        ax.plot(s[0], s[1], "o", color="tab:blue", ms=8, label="start")
+    if g:
+        ax.plot(g[0], g[1], "*", color="tab:red", ms=12, label="goal")
+    if d.get("collision") and len(truth):
+        ax.plot(truth[-1, 0], truth[-1, 1], "X", color="red", ms=12, label="collision")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    head = title or (
+        f"{d['world']} seed {d['seed']}, {d['config']}: {d['outcome']}"
+        + (f" ({d['cause']})" if d.get("cause") else "")
+        + f", SPL {d['spl']:.2f}, {d['replans']} replans"
+    )
+    ax.set_title(head, fontsize=10)
+    ax.legend(loc="best", fontsize=7)
+    return save_figure(fig, out)

@@ -1,0 +1,179 @@
+"""Obstacles that emerge after mapping, placed on or near a planned path.
+
+An episode's new obstacles are what the map does not know: :func:`place_on_path` puts them
+along the path the robot is about to follow (the paper's Sect. 3.4 experiment, Fig. 10), at
+arc lengths spread between the start and the goal, their centres within ``lateral_max_m``
+of the path, in random orientation and of random size and height from the obstacle library
+(:func:`hetnav.worldgen.obstacles.random_dimensions`). Each placement is checked on the
+ground truth: the obstacle is in the way (some part of it within the robot's radius of the
+path, so that a robot that kept to its plan would touch it or pass under it), touches no wall
+or other obstacle, keeps clear of the start and the goal, and the start stays connected to
+the goal with every obstacle in the robot's height band present, for the robot's footprint
+grown by ``passage_margin_m`` (so an episode can always be won by going around, through a
+gap at least ``2 * (radius + margin)`` wide; a world whose own passages are narrower keeps
+the widest margin it allows, and the placement notes it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hetnav.types import OccupancyGrid, Pose2D
+from hetnav.worldgen.groundtruth import (
+    GroundTruthPath,
+    band_grid,
+    grid_shape,
+    shortest_path,
+    traversable,
+)
+from hetnav.worldgen.obstacles import obstacle_primitives, random_dimensions, world_primitives
+from hetnav.worldgen.spec import Obstacle, WorldSpec
+
+__all__ = ["Placement", "ground_truth_path", "in_band", "place_on_path"]
+
+#: grid of the placement checks [m/cell]
+PLACEMENT_RESOLUTION_M = 0.05
+#: free space kept around the start and the goal [m]
+KEEP_CLEAR_M = 0.8
+_ATTEMPTS = 30
+
+
+@dataclass(frozen=True)
+class Placement:
+    """What :func:`place_on_path` placed.
+
+    obstacles : the new obstacles, in path order
+    arc_m : (K,) where along the path each was aimed [m]
+    notes : why fewer than asked were placed (empty when all were)
+    """
+
+    obstacles: tuple[Obstacle, ...]
+    arc_m: tuple[float, ...]
+    notes: tuple[str, ...] = ()
+
+
+def in_band(o: Obstacle, band: tuple[float, float]) -> bool:
+    """Whether any part of ``o`` reaches into the height band ``[lo, hi]`` [m]."""
+    prims = obstacle_primitives(o, 0)
+    return bool(np.any((prims.z_hi >= band[0]) & (prims.z_lo <= band[1])))
+
+
+def _grid(spec: WorldSpec) -> OccupancyGrid:
+    x0, y0, w, h = grid_shape(spec, PLACEMENT_RESOLUTION_M)
+    return OccupancyGrid(np.zeros((h, w), np.float32), PLACEMENT_RESOLUTION_M, Pose2D(x0, y0, 0.0))
+
+
+def ground_truth_path(
+    spec: WorldSpec,
+    extra: tuple[Obstacle, ...],
+    robot_radius_m: float,
+    body_band: tuple[float, float],
+    start: Pose2D | None = None,
+) -> GroundTruthPath | None:
+    """The shortest path for the robot's footprint from ``start`` (default the world's) to
+    the goal, with ``extra`` obstacles added (``None`` when they are disconnected)."""
+    grid = _grid(spec)
+    prims = world_primitives(spec.walls, spec.obstacles + tuple(extra))
+    occ = band_grid(prims, spec, PLACEMENT_RESOLUTION_M, body_band)
+    free = traversable(occ, PLACEMENT_RESOLUTION_M, robot_radius_m)
+    return shortest_path(free, grid, start or spec.start, spec.goal)
+
+
+def _point_at(path: np.ndarray, cum: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The point of the polyline at arc length ``s`` and the unit tangent there."""
+    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(path) - 2))
+    d = path[i + 1] - path[i]
+    L = float(np.hypot(*d))
+    t = 0.0 if L < 1e-12 else (s - cum[i]) / L
+    tangent = d / L if L > 1e-12 else np.array([1.0, 0.0])
+    return path[i] + t * d, tangent
+
+
+def place_on_path(
+    spec: WorldSpec,
+    path: np.ndarray,
+    kinds: list[str] | tuple[str, ...],
+    rng: np.random.Generator,
+    *,
+    robot_radius_m: float = 0.25,
+    body_band: tuple[float, float] = (0.0, 0.60),
+    lateral_max_m: float = 0.6,
+    min_gap_m: float = 2.5,
+    passage_margin_m: float = 0.25,
+    colour: tuple[float, float, float] | None = None,
+) -> Placement:
+    """Place one obstacle of each of ``kinds`` along ``path (K, 2)`` [m] (module docstring).
+
+    The usable stretch runs from ``min_gap_m`` after the start to ``min_gap_m`` before the
+    goal; it is cut into one slot per obstacle and each is aimed at a uniform arc length in
+    its slot, so consecutive obstacles are about a slot apart. A kind that fits nowhere
+    after its attempts is left out and named in ``notes``.
+    """
+    from hetnav.worldgen.generators.base import random_obstacle_colour
+
+    pts = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    notes: list[str] = []
+    if len(pts) < 2 or not kinds:
+        return Placement((), (), ("no path to place obstacles on",) if kinds else ())
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    length = float(cum[-1])
+    lo, hi = min_gap_m, length - min_gap_m
+    n = len(kinds)
+    if hi <= lo:
+        return Placement((), (), (f"the path is {length:.1f} m: too short for new obstacles",))
+    slot = (hi - lo) / n
+    static = world_primitives(spec.walls, spec.obstacles).band(-1e3, 1e3)
+    x0, y0, w, h = grid_shape(spec, PLACEMENT_RESOLUTION_M)
+    taken = static.rasterize(x0, y0, PLACEMENT_RESOLUTION_M, w, h)
+    ends = np.array([[spec.start.x, spec.start.y], [spec.goal.x, spec.goal.y]])
+    n_dense = max(int(math.ceil(length / 0.05)), 2)
+    dense = np.stack([_point_at(pts, cum, s)[0] for s in np.linspace(0.0, length, n_dense)])
+    # a world narrower than the margin asks (a real building's doors) keeps its own width
+    margin = passage_margin_m
+    for m in (passage_margin_m, 0.15, 0.05, 0.0):
+        if m <= passage_margin_m and ground_truth_path(spec, (), robot_radius_m + m, body_band):
+            margin = m
+            break
+    if margin < passage_margin_m:
+        notes.append(
+            f"passages kept {2 * (robot_radius_m + margin):.2f} m wide (the world has none "
+            f"{2 * (robot_radius_m + passage_margin_m):.2f} m wide from start to goal)"
+        )
+    placed: list[Obstacle] = []
+    arcs: list[float] = []
+    for k, kind in enumerate(kinds):
+        ok = False
+        for _ in range(_ATTEMPTS):
+            s = lo + slot * (k + float(rng.uniform(0.1, 0.9)))
+            p, tangent = _point_at(pts, cum, s)
+            normal = np.array([-tangent[1], tangent[0]])
+            c = p + normal * float(rng.uniform(-lateral_max_m, lateral_max_m))
+            L, W, H, z0 = random_dimensions(kind, rng)
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            col = colour if colour is not None else random_obstacle_colour(rng)
+            o = Obstacle(kind, float(c[0]), float(c[1]), yaw, L, W, H, z0, col)  # type: ignore[arg-type]
+            shapes = obstacle_primitives(o, 0).band(-1e3, 1e3)
+            # clear of the start and the goal by the robot's radius and a margin
+            if np.min(shapes.signed_distance(ends)) < robot_radius_m + KEEP_CLEAR_M:
+                continue
+            # in the way: the robot following the old path would touch it (or pass under it)
+            if np.min(shapes.signed_distance(dense)) > robot_radius_m:
+                continue
+            cells = shapes.rasterize(x0, y0, PLACEMENT_RESOLUTION_M, w, h)
+            if (cells & taken).any():
+                continue
+            passable = ground_truth_path(spec, (*placed, o), robot_radius_m + margin, body_band)
+            if passable is None:
+                continue
+            placed.append(o)
+            arcs.append(s)
+            taken |= cells
+            ok = True
+            break
+        if not ok:
+            notes.append(f"{kind}: no free place near the path in {_ATTEMPTS} attempts")
+    return Placement(tuple(placed), tuple(arcs), tuple(notes))

@@ -1,0 +1,67 @@
+"""New obstacles placed on a planned path (hetnav.worldgen.placement)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hetnav.worldgen.obstacles import obstacle_primitives, world_primitives
+from hetnav.worldgen.placement import ground_truth_path, in_band, place_on_path
+from hetnav.worldgen.spec import Obstacle, WorldSpec
+
+WORLDS = Path(__file__).resolve().parents[3] / "worlds"
+KINDS = ("person", "chair", "table", "box", "low", "overhang", "slab")
+
+
+@pytest.fixture(scope="module")
+def corridor() -> tuple[WorldSpec, np.ndarray]:
+    spec = WorldSpec.load(WORLDS / "corridor-7.json")
+    path = ground_truth_path(spec, (), 0.25, (0.0, 0.6))
+    assert path is not None
+    return spec, path.points
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_placed_obstacles_are_in_the_way_and_passable(corridor, kind):
+    spec, path = corridor
+    pl = place_on_path(spec, path, [kind, kind], np.random.default_rng(3))
+    assert len(pl.obstacles) == 2, pl.notes
+    walls = world_primitives(spec.walls, spec.obstacles).band(-1e3, 1e3)
+    dense = np.concatenate(
+        [np.linspace(a, b, 50) for a, b in zip(path[:-1], path[1:], strict=True)]
+    )
+    for o in pl.obstacles:
+        assert o.kind == kind
+        shape = obstacle_primitives(o, 0).band(-1e3, 1e3)
+        # in the way of the old path: within the robot's radius of it
+        assert shape.signed_distance(dense).min() <= 0.25
+        # touching no wall (rasterized footprints do not overlap walls)
+        corners = np.array([[o.x, o.y]])
+        assert walls.signed_distance(corners)[0] > 0.0
+    # passable with the margin, and in the ground truth's shortest path length
+    gt = ground_truth_path(spec, pl.obstacles, 0.25 + 0.25, (0.0, 0.6))
+    assert gt is not None
+    assert sorted(pl.arc_m) == list(pl.arc_m)
+
+
+def test_placement_is_deterministic_by_rng(corridor):
+    spec, path = corridor
+    a = place_on_path(spec, path, ["box", "low"], np.random.default_rng(11))
+    b = place_on_path(spec, path, ["box", "low"], np.random.default_rng(11))
+    c = place_on_path(spec, path, ["box", "low"], np.random.default_rng(12))
+    assert a == b and a != c
+
+
+def test_too_short_a_path_places_nothing_and_says_why(corridor):
+    spec, _ = corridor
+    short = np.array([[spec.start.x, spec.start.y], [spec.start.x + 3.0, spec.start.y]])
+    pl = place_on_path(spec, short, ["box"], np.random.default_rng(0))
+    assert pl.obstacles == () and "too short" in pl.notes[0]
+
+
+def test_in_band():
+    assert in_band(Obstacle("low", 0, 0, 0, 0.5, 0.5, 0.1), (0.0, 0.6))
+    assert not in_band(Obstacle("slab", 0, 0, 0, 0.5, 0.5, 0.1, 0.9), (0.0, 0.6))
+    assert in_band(Obstacle("overhang", 0, 0, 0, 0.5, 0.5, 0.2, 0.5), (0.0, 0.6))
