@@ -920,6 +920,7 @@ class EpisodeConfig:
     oracle_range_m: float = 8.0
     lost_updates: int = 10  # consecutive AMCL updates flagged lost that end the episode
     no_path_patience_s: float = 3.0  # the robot waits this long for a path before giving up
+    recoveries: int = 2  # then clears the obstacle layer and looks again, this many times
     global_settle_s: float = 30.0  # amcl_global: turn in place at most this long to converge
     max_replans: int = 200
 
@@ -947,8 +948,8 @@ class EpisodeConfig:
             _nonneg(f, getattr(self, f))
         for f in ("min_gap_m", "goal_tolerance_m", "oracle_range_m"):
             _positive(f, getattr(self, f))
-        if self.max_replans < 0:
-            raise ValueError(f"max_replans: must be >= 0, got {self.max_replans}")
+        if self.max_replans < 0 or self.recoveries < 0:
+            raise ValueError("max_replans, recoveries: must be >= 0")
 
     @property
     def uses_camera(self) -> bool:

@@ -32,7 +32,8 @@ collision           the body touched geometry
 timeout             the time limit passed
 localization_lost   AMCL flagged the belief lost for ``lost_updates`` updates, or the
                     robot stopped at a believed goal that is not the true one
-no_path             no plan could be found (at the start, or for ``no_path_patience_s``)
+no_path             no plan could be found (at the start, or for ``no_path_patience_s``
+                    after each of ``recoveries`` clearings of the obstacle layer)
 =================== ===================================================================
 
 A failure's ``cause`` is one of :data:`CAUSES`: ``perception_miss`` (a collision with a new
@@ -58,6 +59,7 @@ import numpy as np
 
 from hetnav.config import EpisodeConfig, FusionConfig, PlannerConfig, SimConfig
 from hetnav.errors import PlanningError
+from hetnav.metrics import obstacle_localization_error
 from hetnav.types import OccupancyGrid, Pose2D
 from hetnav.worldgen.spec import Obstacle, WorldSpec
 
@@ -88,6 +90,8 @@ STATIC_TOLERANCE_M = 0.15
 #: fusion drops camera points in the scan plane's ROI this much in front of the LiDAR's
 #: return on their beam (:func:`hetnav.fusion.fuser.carve_free_space`) [m]
 CARVE_MARGIN_M = 0.10
+#: a global belief is not trusted before this many filter updates
+GLOBAL_MIN_UPDATES = 10
 #: AMCL's particle cap when tracking from the known start
 TRACKING_MAX_PARTICLES = 2000
 #: log version, bumped when fields change meaning
@@ -128,6 +132,7 @@ class EpisodeLog:
     collisions: int = 0
     collided_with: int | None = None  # what the body touched: -1 a wall, else obstacle index
     replans: int = 0
+    recoveries: int = 0  # times the obstacle layer was cleared for want of a path
     amcl_rmse_m: float = math.nan
     amcl_max_m: float = math.nan
     perception_gap_m: float = math.nan
@@ -283,6 +288,9 @@ class _Perception:
     def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
         return None
 
+    def reset(self) -> None:
+        """Forget every belief (a recovery)."""
+
 
 class _TrackerPerception(_Perception):
     """``lidar``, ``camera`` or ``fusion``: the heterogeneous tracker fed by the sensors the
@@ -330,14 +338,18 @@ class _TrackerPerception(_Perception):
                 stand_ins.append("depth: ground-truth depth")
         self.stand_ins = tuple(stand_ins)
         self.static = StaticMapFilter(grid, self.fcfg.static_tolerance_m)
-        self.tracker = HeterogeneousFusion(
+        self._make_tracker = lambda: HeterogeneousFusion(
             self.fcfg,
             sim.lidar,
             sigma,
             self.static,
             camera_fov_rad=math.radians(sim.camera.hfov_deg),
         )
+        self.tracker = self._make_tracker()
         self.T_base_camera = sim.camera.T_base_camera
+
+    def reset(self) -> None:
+        self.tracker = self._make_tracker()
 
     def _objects(self, est: Pose2D, frame, timer: _Timer) -> list:
         from hetnav.fusion.measurements import camera_objects
@@ -408,6 +420,9 @@ class _OraclePerception(_Perception):
         self.range_m = range_m
         self.seen: set[int] = set()
         self.stand_ins = ("perception: ground-truth footprints (oracle)",)
+
+    def reset(self) -> None:
+        self.seen = set()
 
     def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
         pose: Pose2D = info["pose"]
@@ -549,10 +564,12 @@ class _Localizer:
         return est, self.amcl.estimate().lost
 
     def converged(self) -> bool:
+        """Whether a global belief has settled: at least :data:`GLOBAL_MIN_UPDATES` filter
+        updates (the robot turns in place meanwhile), not lost, position std below 0.15 m."""
         if self.amcl is None:
             return True
         e = self.amcl.estimate()
-        return (not e.lost) and e.std_xy_m < 0.15
+        return self.amcl.n_updates >= GLOBAL_MIN_UPDATES and (not e.lost) and e.std_xy_m < 0.15
 
 
 # -- the episode ----------------------------------------------------------------------------------
@@ -601,7 +618,14 @@ def run_episode(
     """
     from hetnav.control import PurePursuit
     from hetnav.mapping.cache import initial_map
-    from hetnav.metrics import barn_score, path_length_m, pose_errors, spl
+    from hetnav.metrics import (
+        barn_score,
+        clearance_stats,
+        path_length_m,
+        perception_gap,
+        pose_errors,
+        spl,
+    )
     from hetnav.planning.costmap import Costmap
     from hetnav.planning.replan import Replanner
     from hetnav.planning.voronoi import build_roadmap
@@ -718,8 +742,8 @@ def run_episode(
         stamped_xy: np.ndarray | None = None  # centres of the stamped cells
         xy_version = -1
         beliefs: list[_Belief] = []
-        gap: list[float] = []
-        over: list[float] = []
+        gap_believed: list[float] = []  # clearance the stack believed it had, per step [m]
+        gap_true: list[float] = []
         no_path_since: float | None = None
         waiting = False  # no path for now: stand still
         settling = cfg.localization == "amcl_global"
@@ -782,8 +806,8 @@ def run_episode(
             believed = _believed_clearance(costmap, stamped_xy, est) - rc.radius_m
             true_c = float(info["clearance_m"])
             if math.isfinite(believed) and math.isfinite(true_c):
-                gap.append(abs(believed - true_c))
-                over.append(believed - true_c)
+                gap_believed.append(believed)
+                gap_true.append(true_c)
 
             # planning
             cmd = (0.0, 0.0)
@@ -820,10 +844,32 @@ def run_episode(
                     if dec.path is None:
                         no_path_since = t if no_path_since is None else no_path_since
                         if t - no_path_since >= cfg.no_path_patience_s:
-                            outcome, cause = "no_path", "planning"
-                            detail = f"{dec.reason}: {dec.error}"
-                            traj["cmd"].append([0.0, 0.0])
-                            break
+                            if log.recoveries < cfg.recoveries:
+                                # nav2's recovery: forget the obstacle layer and look again
+                                # (a belief smeared across a passage may not come back)
+                                n_cleared = len(stamped)
+                                for key in list(stamped):
+                                    costmap.clear(key)
+                                stamped.clear()
+                                perception.reset()
+                                log.recoveries += 1
+                                no_path_since = None
+                                log.plans.append(
+                                    _plan_record(
+                                        t,
+                                        f"recovery: no path for {cfg.no_path_patience_s:g} s; "
+                                        f"cleared the obstacle layer ({n_cleared} beliefs)",
+                                        "recovery",
+                                        None,
+                                    )
+                                )
+                            else:
+                                outcome, cause = "no_path", "planning"
+                                detail = f"{dec.reason}: {dec.error}"
+                                if log.recoveries:
+                                    detail += f" (after {log.recoveries} recoveries)"
+                                traj["cmd"].append([0.0, 0.0])
+                                break
                     else:
                         no_path_since = None
                         path = dec.path
@@ -900,17 +946,12 @@ def run_episode(
     est_xy = np.asarray(traj["estimate"], dtype=np.float64).reshape(-1, 3)
     log.time_s = float(traj["t"][-1]) if traj["t"] else 0.0
     log.path_length_m = path_length_m(truth_xy[:, :2])
-    clear = np.asarray(traj["clearance_m"], dtype=np.float64)
-    if clear.size:
-        log.min_clearance_m = float(clear.min())
-        log.mean_clearance_m = float(clear.mean())
+    log.min_clearance_m, log.mean_clearance_m = clearance_stats(traj["clearance_m"])
     e_xy, _ = pose_errors(est_xy, truth_xy)
     if e_xy.size:
         log.amcl_rmse_m = float(np.sqrt(np.mean(e_xy**2)))
         log.amcl_max_m = float(e_xy.max())
-    if gap:
-        log.perception_gap_m = float(np.mean(gap))
-        log.perception_overestimate_m = float(np.max(over))
+    log.perception_gap_m, log.perception_overestimate_m = perception_gap(gap_believed, gap_true)
     errs = [e for tr in truths for e in tr.errors]
     log.obstacle_error_m = float(np.mean(errs)) if errs else math.nan
     log.detected = sum(tr.detected_t is not None for tr in truths)
@@ -980,7 +1021,7 @@ def _score_beliefs(
         if true_d <= LOCALIZATION_SAMPLE_RANGE_M:
             pts = np.concatenate([b.points for b in on])
             believed = float(np.min(np.hypot(pts[:, 0] - xy_est[0], pts[:, 1] - xy_est[1])))
-            tr.errors.append(abs(believed - true_d))
+            tr.errors.append(obstacle_localization_error(believed, true_d))
 
 
 def _on(b: _Belief, tr: _Truth) -> bool:

@@ -59,7 +59,10 @@ __all__ = [
     "BARN_REFERENCE_SPEED_MPS",
     "WILSON_Z95",
     "barn_score",
+    "clearance_stats",
+    "obstacle_localization_error",
     "path_length_m",
+    "perception_gap",
     "pose_errors",
     "rmse",
     "spl",
@@ -142,3 +145,28 @@ def path_length_m(xy: np.ndarray) -> float:
     if len(p) < 2:
         return 0.0
     return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+
+def clearance_stats(clearance_m: np.ndarray) -> tuple[float, float]:
+    """``(minimum, mean)`` of per-step true clearances ``(S,)`` [m]; ``nan`` when empty."""
+    c = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
+    if c.size == 0:
+        return math.nan, math.nan
+    return float(c.min()), float(c.mean())
+
+
+def perception_gap(believed_m: np.ndarray, true_m: np.ndarray) -> tuple[float, float]:
+    """``(mean |believed - true|, max(believed - true))`` of per-step clearances [m]: how
+    far the stack's picture of its surroundings was off, and the most room it thought it had
+    but had not (module docstring); ``nan`` when empty."""
+    b = np.asarray(believed_m, dtype=np.float64).reshape(-1)
+    t = np.asarray(true_m, dtype=np.float64).reshape(-1)
+    if b.size == 0:
+        return math.nan, math.nan
+    d = b - t
+    return float(np.mean(np.abs(d))), float(np.max(d))
+
+
+def obstacle_localization_error(believed_m: float, true_m: float) -> float:
+    """``|believed - true|`` distance to an obstacle [m] (module docstring)."""
+    return abs(float(believed_m) - float(true_m))

@@ -52,6 +52,12 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+@pytest.fixture(scope="session")
+def map_cache(tmp_path_factory) -> Path:
+    """One SLAM map cache for the whole run (tests never write to the user's own)."""
+    return tmp_path_factory.mktemp("hetnav-maps")
+
+
 @pytest.fixture
 def make_room():
     """Factory for :func:`room` worlds."""

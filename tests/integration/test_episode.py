@@ -19,9 +19,8 @@ RESULT_KEYS = ("success", "collision", "spl", "barn_score", "cause", "config", "
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory) -> Path:
-    """A SLAM map cache for this module (tests never write to the user's own)."""
-    return tmp_path_factory.mktemp("maps")
+def cache(map_cache) -> Path:
+    return map_cache
 
 
 @pytest.fixture(scope="module")
@@ -47,12 +46,16 @@ def _check_log(log: EpisodeLog) -> None:
 
 
 def test_same_seed_same_log_with_the_trained_nets(cache, models):
-    cfg = EpisodeConfig(sensors="fusion", camera_width=256, camera_height=128, map="ground_truth")
+    # 25 simulated seconds: past the first obstacle's detection and the replan around it
+    cfg = EpisodeConfig(
+        sensors="fusion", camera_width=256, camera_height=128, map="ground_truth", timeout_s=25.0
+    )
     a = run_episode(_world("corridor-7"), cfg, 3, cache_dir=cache, models=models)
     b = run_episode(_world("corridor-7"), cfg, 3, cache_dir=cache, models=models)
     _check_log(a)
     assert a.to_dict(timings=False) == b.to_dict(timings=False)
     assert a.trajectory["t"], "the episode took no step"
+    assert a.replans >= 1 and a.detected >= 1, a.summary_line()
     assert a.stand_ins == ["map: ground-truth LiDAR-plane map"]
     # a different seed is a different episode
     c = run_episode(_world("corridor-7"), cfg, 4, cache_dir=cache, models=models)
@@ -71,7 +74,7 @@ def test_oracle_succeeds_on_every_canonical_world(name, cache):
 
 def test_oracle_succeeds_on_the_slam_map(cache):
     log = run_episode(_world("corridor-3"), EpisodeConfig(sensors="oracle"), 1, cache_dir=cache)
-    assert log.map["source"] == "slam" and not log.map["cached"]
+    assert log.map["source"] == "slam"
     assert log.outcome == "success", log.summary_line()
     # the second episode in this world reads the map from the cache
     again = run_episode(_world("corridor-3"), EpisodeConfig(sensors="lidar"), 2, cache_dir=cache)
@@ -175,3 +178,11 @@ def test_hetnav_run_bad_input_is_one_line(argv, needle, tmp_path, capsys):
     _, err = capsys.readouterr()
     assert err.count("\n") == 1 and err.startswith("hetnav: error: ") and needle in err
     assert not (tmp_path / "x" / "episode.json").exists()
+
+
+def test_global_localization_settles_then_plans_from_its_estimate():
+    cfg = EpisodeConfig(sensors="oracle", map="ground_truth", localization="amcl_global")
+    log = run_episode(_world("office-3"), cfg, 1)
+    assert log.outcome == "success", log.summary_line()
+    assert log.plans[1]["reason"] == "plan from the converged global estimate"
+    assert log.plans[1]["t"] > 0.5  # it turned in place first

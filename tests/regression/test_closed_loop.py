@@ -30,8 +30,8 @@ def baselines():
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("maps"))
+def cache(map_cache):
+    return str(map_cache)
 
 
 @pytest.fixture(scope="module")

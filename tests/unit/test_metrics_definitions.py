@@ -64,3 +64,14 @@ def test_path_length():
 
     assert path_length_m(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]])) == pytest.approx(6.0)
     assert path_length_m(np.zeros((1, 2))) == 0.0
+
+
+def test_clearance_perception_gap_and_obstacle_error():
+    from hetnav.metrics import clearance_stats, obstacle_localization_error, perception_gap
+
+    assert clearance_stats(np.array([0.3, 0.1, 0.5])) == pytest.approx((0.1, 0.3))
+    assert all(math.isnan(v) for v in clearance_stats(np.zeros(0)))
+    # believed 0.4 / 0.2 against true 0.3 / 0.3: off by 0.1 on average, 0.1 too optimistic
+    mean_abs, over = perception_gap(np.array([0.4, 0.2]), np.array([0.3, 0.3]))
+    assert (mean_abs, over) == pytest.approx((0.1, 0.1))
+    assert obstacle_localization_error(2.3, 2.0) == pytest.approx(0.3)
