@@ -615,6 +615,7 @@ def run_episode(
     sim : simulator settings (the camera's size is the config's)
     cache_dir : where SLAM maps are cached (default :func:`hetnav.mapping.cache.default_cache_dir`)
     models : loaded ``{"seg": Segmenter, "depth": DepthModel}`` to reuse across episodes
+    progress : show the exploration drive's progress bar when the SLAM map is built
     """
     from hetnav.control import PurePursuit
     from hetnav.mapping.cache import initial_map
@@ -654,7 +655,11 @@ def run_episode(
     # 1. the initial map
     t0 = time.perf_counter()
     grid, minfo = initial_map(
-        spec, cfg.map, sim=replace(simcfg, render_camera=False), cache_dir=cache_dir
+        spec,
+        cfg.map,
+        sim=replace(simcfg, render_camera=False),
+        cache_dir=cache_dir,
+        progress=progress,
     )
     timer.add("map", time.perf_counter() - t0)
     log.map = asdict(minfo)

@@ -130,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         else Path("reports/runs") / f"{spec.name}-{cfg.sensors}-{args.seed}"
     )
     preflight(out)
-    log = run_episode(spec, cfg, args.seed, cache_dir=args.cache)
+    log = run_episode(spec, cfg, args.seed, cache_dir=args.cache, progress=True)
     js = log.save(out / "episode.json")
     png = plot_episode(log, out / "episode.png")
     print(log.summary_line())
