@@ -34,6 +34,16 @@ rejects, ``-(I - H K) (z_C - h(x-))`` to first order. Because ``x+`` is a convex
 the measurements, ``s`` moves the cloud toward the LiDAR and never away; it is clamped to the
 interval between the camera's and the LiDAR's range of this frame to keep that exact. Tracks
 with no LiDAR support are not corrected.
+
+In closed loop (off by default, so the fusion evaluation is the paper's method alone)
+-----------------------------------------------------------------------------------------
+* ``FusionConfig.carve_margin_m > 0``: after the correction, a cloud's points in the ROI that
+  lie nearer than their beam's return by more than the margin are dropped
+  (:func:`carve_free_space`): the beam crossed free space there, so a depth error that
+  smears the cloud toward the camera does not block a passage the LiDAR sees open.
+* ``FusionConfig.drop_mapped``: a camera object in the scan plane whose returns the static
+  map explains, at the camera's range within two sigmas, is the map's own obstacle (a crate
+  of the hall, a mapped chair) and makes no track.
 """
 
 from __future__ import annotations

@@ -142,3 +142,24 @@ def test_scan_clusters_split_on_jumps_and_ignore_no_returns():
     five = next(c for c in cl if len(c.points) == 5)
     assert five.z[0] == pytest.approx(2.0, abs=1e-3) and abs(five.z[1]) < 1e-9
     assert five.near_range_m == pytest.approx(2.0)
+
+
+def test_a_camera_object_the_map_explains_is_dropped_only_when_asked():
+    from hetnav.fusion.measurements import StaticMapFilter
+    from hetnav.types import OccupancyGrid
+
+    lidar = LidarConfig(sigma_m=0.0)
+    # the map holds a block whose face is at x = 3 m, where the scan sees it too
+    occ = np.zeros((100, 200), bool)
+    occ[40:60, 120:124] = True  # x 3.0-3.2 m, y -0.5-0.5 m on a 5 cm grid from (-3, -2.5)
+    grid = OccupancyGrid.from_occupancy(occ, 0.05, Pose2D(-3.0, -2.5, 0.0))
+    static = StaticMapFilter(grid, 0.15)
+    scan = _scan_of_wall(3.0, 0.3, lidar)
+    obj = _object(_wall_cloud(3.05))
+    kept = HeterogeneousFusion(FusionConfig(), lidar, lambda r: 0.1, static)
+    assert len(kept.update(0.0, Pose2D(0, 0, 0), scan, [obj]).tracks) == 1
+    dropped = HeterogeneousFusion(FusionConfig(drop_mapped=True), lidar, lambda r: 0.1, static)
+    assert dropped.update(0.0, Pose2D(0, 0, 0), scan, [obj]).tracks == ()
+    # the camera sees something at 1.5 m in front of the mapped block: not the map's
+    near = _object(_wall_cloud(1.5))
+    assert len(dropped.update(0.2, Pose2D(0, 0, 0), scan, [near]).tracks) == 1
