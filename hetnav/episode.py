@@ -59,7 +59,15 @@ import numpy as np
 
 from hetnav.config import EpisodeConfig, FusionConfig, PlannerConfig, SimConfig
 from hetnav.errors import PlanningError
-from hetnav.metrics import obstacle_localization_error
+from hetnav.metrics import (
+    barn_score,
+    clearance_stats,
+    obstacle_localization_error,
+    path_length_m,
+    perception_gap,
+    pose_errors,
+    spl,
+)
 from hetnav.types import OccupancyGrid, Pose2D
 from hetnav.worldgen.spec import Obstacle, WorldSpec
 
@@ -545,23 +553,19 @@ class _Localizer:
             else:
                 self.amcl.initialize_global()
 
-    def update(self, obs: dict) -> tuple[Pose2D, bool]:
-        """The estimated pose at this step and whether the belief is flagged lost."""
+    def update(self, obs: dict) -> Pose2D:
+        """The estimated pose at this step (``lost_run`` counts the updates flagged lost)."""
         odom: Pose2D = obs["odom"].pose
         if self.amcl is None:
             c, s = math.cos(self.start.theta), math.sin(self.start.theta)
-            return (
-                Pose2D(
-                    self.start.x + c * odom.x - s * odom.y,
-                    self.start.y + s * odom.x + c * odom.y,
-                    self.start.theta + odom.theta,
-                ),
-                False,
+            return Pose2D(
+                self.start.x + c * odom.x - s * odom.y,
+                self.start.y + s * odom.x + c * odom.y,
+                self.start.theta + odom.theta,
             )
         if obs["scan"] is not None and self.amcl.update(odom, obs["scan"]):
             self.lost_run = self.lost_run + 1 if self.amcl.estimate().lost else 0
-        est = self.amcl.pose_at(odom)
-        return est, self.amcl.estimate().lost
+        return self.amcl.pose_at(odom)
 
     def converged(self) -> bool:
         """Whether a global belief has settled: at least :data:`GLOBAL_MIN_UPDATES` filter
@@ -619,14 +623,6 @@ def run_episode(
     """
     from hetnav.control import PurePursuit
     from hetnav.mapping.cache import initial_map
-    from hetnav.metrics import (
-        barn_score,
-        clearance_stats,
-        path_length_m,
-        perception_gap,
-        pose_errors,
-        spl,
-    )
     from hetnav.planning.costmap import Costmap
     from hetnav.planning.replan import Replanner
     from hetnav.planning.voronoi import build_roadmap
@@ -761,7 +757,7 @@ def run_episode(
             t = env.time
             pose: Pose2D = info["pose"]
             t0 = time.perf_counter()
-            est, lost = loc.update(obs)
+            est = loc.update(obs)
             timer.add("localization", time.perf_counter() - t0)
             traj["t"].append(t)
             traj["truth"].append(pose.as_array().round(6).tolist())
@@ -927,7 +923,7 @@ def run_episode(
                 outcome = "success"
                 traj["t"].append(env.time)
                 traj["truth"].append(info["pose"].as_array().round(6).tolist())
-                est_end, _ = loc.update(obs)
+                est_end = loc.update(obs)
                 traj["estimate"].append(est_end.as_array().round(6).tolist())
                 traj["clearance_m"].append(round(float(info["clearance_m"]), 6))
                 traj["cmd"].append([0.0, 0.0])

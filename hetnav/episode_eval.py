@@ -60,6 +60,8 @@ def _worker(task: tuple) -> dict[str, Any]:
     from hetnav.episode import _load_models, run_episode
 
     world, cfg_kwargs, seed, cache, logs = task
+    # one torch thread in every worker, in-process too: the nets' outputs are then the same
+    # whatever --workers is (and two workers share the 2 cores without oversubscribing)
     torch.set_num_threads(1)
     cfg = EpisodeConfig(**cfg_kwargs)
     models = _MODELS.setdefault("m", _load_models(cfg, None)) if cfg.uses_camera else None
@@ -111,16 +113,12 @@ def run_matrix(
     return out
 
 
-def _out_of_plane(o: dict[str, Any], plane_m: float, band: tuple[float, float]) -> bool:
+def _out_of_plane(o: dict[str, Any], plane_m: float) -> bool:
     """In the robot's band, not crossed by the LiDAR plane (from the obstacle's parts)."""
     from hetnav.worldgen.obstacles import obstacle_primitives
     from hetnav.worldgen.spec import Obstacle
 
-    s = o["spec"]
-    ob = Obstacle(
-        s["kind"], s["x"], s["y"], s["yaw"], s["length"], s["width"], s["height"], s["z_min"]
-    )
-    prims = obstacle_primitives(ob, 0)
+    prims = obstacle_primitives(Obstacle.from_dict(o["spec"]), 0)
     cross = np.any((prims.z_lo <= plane_m) & (prims.z_hi >= plane_m))
     return bool(o["in_band"] and not cross)
 
@@ -129,8 +127,7 @@ def summarise(results: list[dict[str, Any]], configs: tuple[str, ...]) -> BenchR
     from hetnav.config import SimConfig
     from hetnav.metrics import wilson_interval
 
-    sim = SimConfig()
-    plane, band = sim.lidar.height_m, (0.0, sim.robot.height_m)
+    plane = SimConfig().lidar.height_m
     res = BenchResult("episodes")
     fig: dict[str, Any] = {}
     by_cfg = {c: [r for r in results if r["config"] == c] for c in configs}
@@ -154,7 +151,7 @@ def summarise(results: list[dict[str, Any]], configs: tuple[str, ...]) -> BenchR
             hit = _hit_obstacle(r)
             if hit is not None and hit["in_band"]:
                 band_coll += 1
-            oop = [o for o in r["obstacles"] if _out_of_plane(o, plane, band)]
+            oop = [o for o in r["obstacles"] if _out_of_plane(o, plane)]
             if oop:
                 oop_eps += 1
                 if not r["success"] or (hit is not None and hit in oop):

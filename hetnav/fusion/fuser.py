@@ -463,7 +463,7 @@ class HeterogeneousFusion:
         """``(polar (K, 2), explained (K,) bool)`` of every valid return, or ``None``."""
         if scan is None or self.static is None:
             return None
-        beams, pts = scan_points(scan, pose, self.T_base_lidar, None)
+        _, pts = scan_points(scan, pose, self.T_base_lidar, None)
         if not len(pts):
             return None
         return polar_from(origin, pose.theta, pts), self.static.explained(pts)

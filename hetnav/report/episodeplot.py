@@ -11,16 +11,10 @@ import numpy as np
 
 from hetnav.report.plotting import plt, save_figure
 from hetnav.report.worldplot import KIND_COLOURS
+from hetnav.worldgen.obstacles import footprint_corners
+from hetnav.worldgen.spec import Obstacle
 
 __all__ = ["plot_episode"]
-
-
-def _footprint(o: dict[str, Any]) -> np.ndarray:
-    """The corners of an obstacle's footprint rectangle ``(5, 2)`` (closed)."""
-    c, s = np.cos(o["yaw"]), np.sin(o["yaw"])
-    hl, hw = o["length"] / 2, o["width"] / 2
-    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw], [hl, hw]])
-    return np.array([o["x"], o["y"]]) + local @ np.array([[c, s], [-s, c]])
 
 
 def plot_episode(log: Any, out: str | Path, *, title: str | None = None) -> Path:
@@ -70,7 +64,8 @@ def plot_episode(log: Any, out: str | Path, *, title: str | None = None) -> Path
             )
     for o in d.get("obstacles", []):
         spec = o["spec"]
-        fp = _footprint(spec)
+        fp = footprint_corners(Obstacle.from_dict(spec))
+        fp = np.vstack([fp, fp[:1]])  # closed
         colour = KIND_COLOURS.get(o["kind"], "tab:red")
         ax.fill(fp[:, 0], fp[:, 1], color=colour, alpha=0.45 if o["in_band"] else 0.15)
         ax.plot(fp[:, 0], fp[:, 1], color=colour, lw=1.2)

@@ -359,6 +359,11 @@ class Obstacle:
             r.fail("an overhang floats above the floor: must be > 0, got 0", "z_min")
         return cls(kind, x, y, yaw, length, width, height, z_min, color, texture)
 
+    @classmethod
+    def from_dict(cls, data: Any, *, source: str | None = None) -> Obstacle:
+        """An obstacle from its :meth:`to_dict` form, validated as in a world file."""
+        return cls.read(_Reader(data, "obstacle", source))
+
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {
             "kind": self.kind,

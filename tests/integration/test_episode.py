@@ -103,7 +103,8 @@ def test_driven_into_a_wall_with_all_sensors_off_is_a_collision():
     assert log.outcome == "collision" and log.collision
     assert log.collided_with == -1
     assert log.cause == "planning", log.cause_detail
-    assert log.min_clearance_m <= 0.0 + 1e-9 or log.trajectory["clearance_m"][-1] < 0.05
+    # the step into the wall is refused, so the last pose recorded is just short of it
+    assert log.min_clearance_m < 0.05
 
 
 def test_lidar_misses_a_low_obstacle_that_fusion_avoids(cache, models):
