@@ -712,6 +712,9 @@ class FusionConfig:
     cluster_jump_m: float = 0.15  # range jump that splits LiDAR clusters
     cluster_min_points: int = 1  # a thin leg a few metres away is a single beam
     static_tolerance_m: float = 0.10  # scan points this close to the map are the map's
+    # ... plus this much per metre of range (the estimated heading's error moves far returns
+    # sideways); 0: a fixed tolerance
+    static_tolerance_per_m: float = 0.0
     gate_chi2: float = 9.21  # Mahalanobis gate, 2 dof, 99 %
     process_sigma_m_per_s: float = 0.05  # random-walk noise on a track's position
     miss_limit: int = 6  # frames a visible track may go unmatched before it is deleted
@@ -741,6 +744,7 @@ class FusionConfig:
             _positive(f, getattr(self, f))
         _nonneg("process_sigma_m_per_s", self.process_sigma_m_per_s)
         _nonneg("carve_margin_m", self.carve_margin_m)
+        _nonneg("static_tolerance_per_m", self.static_tolerance_per_m)
         if self.min_neighbors < 0 or self.cluster_min_points < 1 or self.miss_limit < 1:
             raise ValueError("min_neighbors: must be >= 0 (cluster_min_points, miss_limit >= 1)")
 

@@ -95,6 +95,9 @@ LOCALIZATION_SAMPLE_RANGE_M = 6.0
 ESCAPE_M = 0.5
 #: scan points this close to the map are the map's, under AMCL's pose error [m]
 STATIC_TOLERANCE_M = 0.15
+#: ... plus this much per metre of range: AMCL's heading errs by up to about 0.03 rad (95th
+#: percentile in the canonical corridors), which moves a return 7 m away 0.2 m sideways
+STATIC_TOLERANCE_PER_M = 0.03
 #: fusion drops camera points in the scan plane's ROI this much in front of the LiDAR's
 #: return on their beam (:func:`hetnav.fusion.fuser.carve_free_space`) [m]
 CARVE_MARGIN_M = 0.10
@@ -317,10 +320,14 @@ class _TrackerPerception(_Perception):
 
         self.cfg = cfg
         self.sim = sim
-        # scan points within STATIC_TOLERANCE_M of the map are the map's: the estimated pose
-        # errs by a few centimetres (more at the far walls, through the heading)
+        # scan points within STATIC_TOLERANCE_M (plus STATIC_TOLERANCE_PER_M per metre of
+        # range) of the map are the map's: the estimated pose errs by a few centimetres, and
+        # its heading moves far returns sideways
         self.fcfg = FusionConfig(
-            static_tolerance_m=STATIC_TOLERANCE_M, carve_margin_m=CARVE_MARGIN_M, drop_mapped=True
+            static_tolerance_m=STATIC_TOLERANCE_M,
+            static_tolerance_per_m=STATIC_TOLERANCE_PER_M,
+            carve_margin_m=CARVE_MARGIN_M,
+            drop_mapped=True,
         )
         self.use_lidar = cfg.sensors in ("lidar", "fusion")
         self.use_camera = cfg.sensors in ("camera", "fusion")
@@ -345,7 +352,9 @@ class _TrackerPerception(_Perception):
             else:
                 stand_ins.append("depth: ground-truth depth")
         self.stand_ins = tuple(stand_ins)
-        self.static = StaticMapFilter(grid, self.fcfg.static_tolerance_m)
+        self.static = StaticMapFilter(
+            grid, self.fcfg.static_tolerance_m, self.fcfg.static_tolerance_per_m
+        )
         self._make_tracker = lambda: HeterogeneousFusion(
             self.fcfg,
             sim.lidar,
@@ -776,19 +785,20 @@ def run_episode(
                 beliefs = got
                 t0 = time.perf_counter()
                 live = {b.key for b in beliefs if b.hits >= cfg.min_track_hits}
-                for key in [k for k in stamped if k not in live]:
-                    costmap.clear(key)
-                    del stamped[key]
-                for b in beliefs:
-                    if b.key not in live or not len(b.footprint):
-                        continue
-                    # restamped only when its cells change (noisy returns that land in
-                    # the cells it holds change nothing, and cost nothing)
-                    cells = _cell_set(grid, b.footprint)
-                    if stamped.get(b.key) == cells:
-                        continue
-                    costmap.stamp_cells(b.key, _cells_array(cells, grid.width))
-                    stamped[b.key] = cells
+                with costmap.batch():  # one cost update per neighbourhood of changes
+                    for key in [k for k in stamped if k not in live]:
+                        costmap.clear(key)
+                        del stamped[key]
+                    for b in beliefs:
+                        if b.key not in live or not len(b.footprint):
+                            continue
+                        # restamped only when its cells change (noisy returns that land in
+                        # the cells it holds change nothing, and cost nothing)
+                        cells = _cell_set(grid, b.footprint)
+                        if stamped.get(b.key) == cells:
+                            continue
+                        costmap.stamp_cells(b.key, _cells_array(cells, grid.width))
+                        stamped[b.key] = cells
                 timer.add("costmap", time.perf_counter() - t0)
                 t0 = time.perf_counter()
                 _score_beliefs(truths, beliefs, pose, est, t, cfg.sensors, rc.radius_m)
@@ -849,8 +859,9 @@ def run_episode(
                                 # nav2's recovery: forget the obstacle layer and look again
                                 # (a belief smeared across a passage may not come back)
                                 n_cleared = len(stamped)
-                                for key in list(stamped):
-                                    costmap.clear(key)
+                                with costmap.batch():
+                                    for key in list(stamped):
+                                        costmap.clear(key)
                                 stamped.clear()
                                 perception.reset()
                                 log.recoveries += 1

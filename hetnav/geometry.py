@@ -45,6 +45,11 @@ def se2_compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
+    if a.shape == (3,) and b.shape == (3,):  # one pose: the same arithmetic on scalars
+        c, s = np.cos(a[2]), np.sin(a[2])
+        x = a[0] + c * b[0] - s * b[1]
+        y = a[1] + s * b[0] + c * b[1]
+        return np.array([x, y, wrap_angle(a[2] + b[2])])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
@@ -55,6 +60,9 @@ def se2_compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def se2_inverse(a: np.ndarray) -> np.ndarray:
     """Inverse pose: ``se2_compose(a, se2_inverse(a)) == 0``."""
     a = np.asarray(a, dtype=np.float64)
+    if a.shape == (3,):
+        c, s = np.cos(a[2]), np.sin(a[2])
+        return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2])])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = -c * a[..., 0] - s * a[..., 1]
     y = s * a[..., 0] - c * a[..., 1]

@@ -1,9 +1,11 @@
 """Closed-loop speed: the real-time factor of whole episodes per sensor configuration, where
 the time goes, and how close it is to the renderer's own floor.
 
-Each configuration runs the same episode (world, seed, new obstacles) to its end:
-``lidar``, then ``fusion`` with the shipped segmentation and depth nets at 512x256 and at
-256x128 (camera at 5 Hz). The real-time factor is simulated seconds per wall second of the
+Each configuration runs the same episode (world, seed, new obstacles) to its end, ``--repeat``
+times (the episode is the same each time, bit for bit; only the wall time varies with the
+machine's other load): ``lidar``, then ``fusion`` with the shipped segmentation and depth nets
+at 512x256 and at 256x128 (camera at 5 Hz). The figure is the median run's; the spread of
+the repeats is reported beside it. The real-time factor is simulated seconds per wall second of the
 control loop (from the first step to the last: sensing, localization, perception, costmap,
 planning, control, simulation). Setting up (loading the nets, the initial map from the
 cache, the roadmap, building the scene) is reported apart.
@@ -35,6 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--map", default="slam", choices=("slam", "ground_truth"), help="initial map (slam)"
     )
+    p.add_argument(
+        "--repeat", type=int, default=3, help="runs per configuration; the median counts (3)"
+    )
 
 
 def run(args: argparse.Namespace) -> BenchResult:
@@ -45,6 +50,8 @@ def run(args: argparse.Namespace) -> BenchResult:
 
     if args.seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if args.repeat < 1:
+        raise UsageError(f"--repeat: must be >= 1, got {args.repeat}")
     world = (
         Path(args.world)
         if args.world
@@ -63,9 +70,15 @@ def run(args: argparse.Namespace) -> BenchResult:
     figures: dict = {"world": spec.name, "seed": args.seed}
     stage_ms: dict[str, float] = {}
     for name, cfg in runs.items():
-        log = run_episode(spec, cfg, args.seed, cache_dir=args.cache, models=models)
+        logs = [
+            run_episode(spec, cfg, args.seed, cache_dir=args.cache, models=models)
+            for _ in range(args.repeat)
+        ]
+        logs.sort(key=lambda lg: lg.loop_wall_s)
+        log = logs[(len(logs) - 1) // 2]  # the median run (the slower middle one when even)
         sim_s = max(log.time_s, 1e-9)
         rtf = sim_s / max(log.loop_wall_s, 1e-9)
+        rtfs = [sim_s / max(lg.loop_wall_s, 1e-9) for lg in logs]
         render = log.timings_ms.get("sim_render", {})
         render_s = render.get("total_ms", 0.0) / 1e3
         floor = sim_s / render_s if render_s > 0 else float("inf")
@@ -76,11 +89,14 @@ def run(args: argparse.Namespace) -> BenchResult:
                 "x real time",
                 TARGETS[name],
                 lower_is_better=False,
-                note=f"{log.outcome}, {sim_s:.1f} s simulated in {log.loop_wall_s:.1f} s"
+                note=f"{log.outcome}, {sim_s:.1f} s simulated in {log.loop_wall_s:.2f} s; "
+                f"median of {len(logs)} (range {min(rtfs):.1f}-{max(rtfs):.1f})"
                 + (f"; renderer floor {floor:.1f}x" if render_s > 0 else ""),
             )
         )
         figures[f"rtf_{name}"] = rtf
+        figures[f"rtf_{name}_min"] = min(rtfs)
+        figures[f"rtf_{name}_max"] = max(rtfs)
         figures[f"outcome_{name}"] = log.outcome
         figures[f"sim_s_{name}"] = sim_s
         figures[f"loop_wall_s_{name}"] = log.loop_wall_s
@@ -110,7 +126,8 @@ def run(args: argparse.Namespace) -> BenchResult:
     figures["stage_ms"] = stage_ms
     res.figures = figures
     res.notes.append(
-        f"world {spec.name}, seed {args.seed}, map {args.map}; stage times are wall "
+        f"world {spec.name}, seed {args.seed}, map {args.map}, {args.repeat} runs per "
+        "configuration (the median run's figures); stage times are wall "
         "milliseconds per simulated second of the loop; the loop's RTF excludes setting up "
         "(nets, map, roadmap, scene)"
     )

@@ -173,7 +173,11 @@ def evaluate(
     result: dict[str, Any] = {}
     by_name = {w.name: w for w in worlds}
     statics = {
-        w.name: StaticMapFilter(occupancy_grid(w, 0.05, (0.30, 0.30)), fcfg.static_tolerance_m)
+        w.name: StaticMapFilter(
+            occupancy_grid(w, 0.05, (0.30, 0.30)),
+            fcfg.static_tolerance_m,
+            fcfg.static_tolerance_per_m,
+        )
         for w in worlds
     }
     for source in sources:

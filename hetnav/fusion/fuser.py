@@ -466,7 +466,8 @@ class HeterogeneousFusion:
         _, pts = scan_points(scan, pose, self.T_base_lidar, None)
         if not len(pts):
             return None
-        return polar_from(origin, pose.theta, pts), self.static.explained(pts)
+        polar = polar_from(origin, pose.theta, pts)
+        return polar, self.static.explained(pts, polar[:, 0])
 
     def _is_mapped(
         self,
@@ -530,16 +531,19 @@ class HeterogeneousFusion:
         """LiDAR-only frame: tracks take the scan points near their footprint."""
         cfg = self.config
         claimed = np.zeros(len(pts), dtype=bool)
-        best = np.full(len(pts), CLAIM_RADIUS_M)
         owner = np.full(len(pts), -1)
-        for k, t in enumerate(self.tracks):
-            fp = t.plane_points(plane, cfg.roi_half_m)
-            if not len(fp):
-                continue
-            d, _ = cKDTree(fp).query(pts, distance_upper_bound=CLAIM_RADIUS_M)
-            better = d < best
-            best[better] = d[better]
-            owner[better] = k
+        fps = [t.plane_points(plane, cfg.roi_half_m) for t in self.tracks]
+        label = np.concatenate([np.full(len(f), k) for k, f in enumerate(fps)] + [np.zeros(0, int)])
+        if not len(label):
+            return claimed
+        # each point goes to the track holding the nearest footprint point within the claim
+        # radius; one tree over all tracks (equidistant tracks: the first one)
+        kk = min(4, len(label))
+        d, idx = cKDTree(np.concatenate(fps)).query(pts, k=kk, distance_upper_bound=CLAIM_RADIUS_M)
+        d, idx = d.reshape(len(pts), kk), idx.reshape(len(pts), kk)
+        ok = d[:, 0] < CLAIM_RADIUS_M
+        lab = np.where(d == d[:, :1], label[np.minimum(idx, len(label) - 1)], len(fps))
+        owner[ok] = lab[ok].min(axis=1)
         for k in np.unique(owner[owner >= 0]):
             t = self.tracks[int(k)]
             mine = owner == k

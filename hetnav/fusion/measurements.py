@@ -48,11 +48,18 @@ def polar_from(origin_xy: np.ndarray, heading: float, pts_xy: np.ndarray) -> np.
 
 
 class StaticMapFilter:
-    """Distance from world points to the nearest occupied cell of a static map."""
+    """Distance from world points to the nearest occupied cell of a static map.
 
-    def __init__(self, grid: OccupancyGrid, tolerance_m: float) -> None:
+    A scan point is the map's (``explained``) within ``tolerance_m`` of an occupied cell,
+    plus ``tolerance_per_m`` per metre of its range when the range is given: an error in the
+    estimated heading moves a return sideways by its range times that error, most visibly at
+    far walls seen at grazing incidence (0 gives a fixed tolerance).
+    """
+
+    def __init__(self, grid: OccupancyGrid, tolerance_m: float, tolerance_per_m: float = 0.0):
         self.grid = grid
         self.tolerance_m = tolerance_m
+        self.tolerance_per_m = tolerance_per_m
         occ = grid.occupied()
         self._dist = (
             ndimage.distance_transform_edt(~occ) * grid.resolution
@@ -60,16 +67,19 @@ class StaticMapFilter:
             else np.full(occ.shape, np.inf)
         )
 
-    def explained(self, pts_xy: np.ndarray) -> np.ndarray:
-        """``(N,) bool``: points within ``tolerance_m`` of the map's occupied cells (points
-        off the map count as unexplained)."""
+    def explained(self, pts_xy: np.ndarray, range_m: np.ndarray | None = None) -> np.ndarray:
+        """``(N,) bool``: points within the tolerance of the map's occupied cells (points
+        off the map count as unexplained); ``range_m (N,)``: their ranges from the sensor."""
         cells = self.grid.world_to_cell(pts_xy)
         inside = self.grid.in_bounds(cells)
         out = np.zeros(len(cells), dtype=bool)
         c = cells[inside]
         # distance from the cell centre, less half a cell diagonal (the cell's extent)
         d = self._dist[c[:, 1], c[:, 0]] - self.grid.resolution * math.sqrt(0.5)
-        out[inside] = d <= self.tolerance_m
+        tol = self.tolerance_m
+        if range_m is not None and self.tolerance_per_m > 0:
+            tol = tol + self.tolerance_per_m * np.asarray(range_m, dtype=np.float64)[inside]
+        out[inside] = d <= tol
         return out
 
 
@@ -92,7 +102,7 @@ def scan_points(
     beams = np.flatnonzero(valid)
     pts = np.stack([o[0] + r[beams] * np.cos(ang[beams]), o[1] + r[beams] * np.sin(ang[beams])], -1)
     if static is not None and len(pts):
-        keep = ~static.explained(pts)
+        keep = ~static.explained(pts, r[beams])
         beams, pts = beams[keep], pts[keep]
     return beams, pts
 
@@ -134,16 +144,10 @@ def cluster_scan(
     full_circle = abs(abs(scan.angle_increment) * n - 2 * math.pi) < 1e-6
     if not full_circle:
         link[-1] = False
-    clusters: list[list[int]] = []
-    current: list[int] = []
-    for i in range(n):
-        if valid[i]:
-            current.append(i)
-        if not link[i] and current:
-            clusters.append(current)
-            current = []
-    if current:
-        clusters.append(current)
+    # runs of valid beams, each ending at a valid beam not linked to the next
+    idx_valid = np.flatnonzero(valid)
+    ends = np.flatnonzero(~link[idx_valid]) + 1
+    clusters: list[list[int]] = [c.tolist() for c in np.split(idx_valid, ends) if len(c)]
     wraps = full_circle and len(clusters) > 1 and link[-1]
     if wraps and clusters[-1][-1] == n - 1 and clusters[0][0] == 0:
         clusters[0] = clusters.pop() + clusters[0]

@@ -47,6 +47,7 @@ from hetnav.localization.estimate import PoseEstimate, estimate_pose
 from hetnav.localization.likelihood import LikelihoodField, select_beams
 from hetnav.localization.motion import sample_diff_motion
 from hetnav.localization.resample import (
+    draw_from_cumulative,
     kld_sample_count,
     linear_bin_keys,
     log_sum_exp,
@@ -280,12 +281,12 @@ class Amcl:
         m = c.max_particles
         rand_slot = self.rng.random(m) < w_diff
         n_rand_all = int(rand_slot.sum())
-        rand_poses = self.uniform_poses(n_rand_all)
+        rand_poses = self.uniform_poses(n_rand_all) if n_rand_all else np.zeros((0, 3))
         n_yaw = n_yaw_bins(c.kld_bin_yaw_rad)
         # the count: amcl's sequential rule on independent draws of the new set
         cw = np.cumsum(w)
         cw /= cw[-1]
-        draw = np.minimum(np.searchsorted(cw, self.rng.random(m), side="right"), w.size - 1)
+        draw = draw_from_cumulative(cw, self.rng.random(m))
         keys_old = linear_bin_keys(
             pose_bins(self._particles, c.kld_bin_xy_m, c.kld_bin_yaw_rad), n_yaw
         )

@@ -22,6 +22,7 @@ import numpy as np
 
 __all__ = [
     "bin_key",
+    "draw_from_cumulative",
     "kld_limit",
     "kld_sample_count",
     "linear_bin_keys",
@@ -89,18 +90,73 @@ def kld_sample_count(keys: np.ndarray, err: float, z: float, n_min: int, n_max: 
     """How many of the samples in draw order ``keys (M,)`` (their bin keys) KLD-sampling
     keeps: the first ``n`` with ``n`` greater than the bound of the bins the first ``n``
     occupy, at least ``n_min`` and at most ``min(n_max, M)`` (amcl's sequential rule)."""
-    keys = np.asarray(keys)
+    keys = np.ascontiguousarray(keys, dtype=np.int64)
     m = keys.size
     if m == 0:
         return 0
-    _, first = np.unique(keys, return_index=True)
-    new_bin = np.zeros(m, dtype=np.int64)
-    new_bin[first] = 1
-    k = np.cumsum(new_bin)  # bins occupied by the first n = 1..M samples
-    n = np.arange(1, m + 1)
-    stop = np.flatnonzero(n > kld_limit(k, err, z, n_min, n_max))
-    count = int(stop[0]) + 1 if stop.size else m
+    count = _kld_first_exceeding(keys, float(err), float(z), int(n_min), int(n_max))
     return int(min(max(count, min(n_min, m)), n_max, m))
+
+
+@numba.njit(cache=True)
+def _kld_first_exceeding(
+    keys: np.ndarray, err: float, z: float, n_min: int, n_max: int
+) -> int:  # pragma: no cover - compiled
+    """The first ``n`` (1-based) exceeding :func:`kld_limit` of the bins the first ``n``
+    keys occupy, or ``len(keys)``: one pass, stopping there (the same arithmetic as
+    :func:`kld_limit`)."""
+    seen = set()
+    k = 0
+    for i in range(keys.size):
+        key = keys[i]
+        if key not in seen:
+            seen.add(key)
+            k += 1
+        if k <= 1:
+            limit = float(n_max)
+        else:
+            km1 = float(k - 1)
+            b = 2.0 / (9.0 * km1)
+            x = 1.0 - b + math.sqrt(b) * z
+            limit = min(max(math.ceil(km1 / (2.0 * err) * x**3.0), float(n_min)), float(n_max))
+        if i + 1 > limit:
+            return i + 1
+    return keys.size
+
+
+def draw_from_cumulative(cw: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Indices ``(M,)`` of the samples whose cumulative weight interval holds each uniform
+    draw ``u (M,)`` in ``[0, 1)``: ``searchsorted(cw, u, side="right")``, clipped to the
+    last sample, by a guide table (Chen and Asau, 1974: the first index above each of ``N``
+    equal steps, then a short walk), in one compiled pass; numpy's binary search is slow on
+    unsorted draws."""
+    return _guided_search(np.ascontiguousarray(cw, dtype=np.float64), np.asarray(u, np.float64))
+
+
+@numba.njit(cache=True)
+def _guided_search(cw: np.ndarray, u: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    n = cw.size
+    out = np.empty(u.size, dtype=np.int64)
+    if n == 0:
+        return out
+    guide = np.empty(n + 1, dtype=np.int64)  # guide[k]: the first i with cw[i] > k / n
+    i = 0
+    for k in range(n + 1):
+        x = k / n
+        while i < n and cw[i] <= x:
+            i += 1
+        guide[k] = i
+    for j in range(u.size):
+        x = u[j]
+        k = int(x * n)
+        k = min(max(k, 0), n)
+        i = guide[k]
+        while i > 0 and cw[i - 1] > x:  # k / n rounded up past x (float): step back
+            i -= 1
+        while i < n and cw[i] <= x:
+            i += 1
+        out[j] = min(i, n - 1)
+    return out
 
 
 def log_sum_exp(x: np.ndarray) -> float:

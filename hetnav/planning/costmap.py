@@ -19,13 +19,14 @@ or cleared footprint.
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable
+from collections.abc import Hashable, Iterator
+from contextlib import contextmanager
 
 import numpy as np
-from scipy import ndimage
 from skimage.draw import polygon as _fill_polygon
 
 from hetnav.config import PlannerConfig
+from hetnav.planning.edt import distance_to_mask_m
 from hetnav.types import (
     COST_INSCRIBED,
     COST_LETHAL,
@@ -53,7 +54,7 @@ def inscribed_radius_m(resolution: float, config: PlannerConfig) -> float:
 def _distance_m(lethal: np.ndarray, resolution: float) -> np.ndarray:
     if not lethal.any():
         return np.full(lethal.shape, np.inf)
-    return ndimage.distance_transform_edt(~lethal) * resolution
+    return distance_to_mask_m(lethal, resolution)
 
 
 def _costs_from_distance(
@@ -145,7 +146,11 @@ def cost_multiplier(
 def _cells_in_grid(grid: OccupancyGrid, cells: np.ndarray) -> np.ndarray:
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     cells = cells[grid.in_bounds(cells)]
-    return np.unique(cells, axis=0) if len(cells) else cells
+    if not len(cells):
+        return cells
+    # unique rows in (ix, iy) order, as np.unique(axis=0) gives them, by one flat key
+    flat = np.unique(cells[:, 0] * grid.height + cells[:, 1])
+    return np.stack([flat // grid.height, flat % grid.height], axis=-1)
 
 
 def rasterize_points(grid: OccupancyGrid, points_xy: np.ndarray) -> np.ndarray:
@@ -218,6 +223,7 @@ class Costmap:
         self._static_dist = self._dist
         self._static_dist.setflags(write=False)
         self._dist_dirty = False
+        self._pending: list[np.ndarray] | None = None  # changed cells, inside batch()
         self.version = 0  # bumped on every change, so caches can tell
 
     # -- views ------------------------------------------------------------------------------
@@ -319,16 +325,46 @@ class Costmap:
         """The cells ``(K, 2)`` stamped under ``key``."""
         return self._stamps[key].copy()
 
+    @contextmanager
+    def batch(self) -> Iterator[None]:
+        """Defer the recomputation of costs until the block ends: footprints stamped and
+        cleared inside it cost one update per group of overlapping windows instead of one
+        each. The costs after the block are the same as without it."""
+        if self._pending is not None:  # nested: the outer block updates
+            yield
+            return
+        self._pending = []
+        try:
+            yield
+        finally:
+            pending, self._pending = self._pending, None
+            for lo, hi in _merge_boxes(
+                [(c.min(axis=0), c.max(axis=0)) for c in pending], self._pad_cells()
+            ):
+                self._update_box(lo, hi)
+
+    def _pad_cells(self) -> int:
+        res = self.grid.resolution
+        reach = max(self.config.inflation_radius_m, inscribed_radius_m(res, self.config))
+        return int(math.ceil(reach / res)) + 1
+
     def _update(self, cells: np.ndarray) -> None:
         """Recompute costs in the window that a change at ``cells`` can reach."""
         if len(cells) == 0:
             return
+        if self._pending is not None:
+            self._pending.append(cells)
+            return
+        self._update_box(cells.min(axis=0), cells.max(axis=0))
+
+    def _update_box(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Recompute costs in the window that a change in the cell box ``lo..hi`` (``(ix,
+        iy)``, inclusive) can reach."""
         H, W = self.shape
         res = self.grid.resolution
-        reach = max(self.config.inflation_radius_m, inscribed_radius_m(res, self.config))
-        pad = int(math.ceil(reach / res)) + 1
-        x0, y0 = cells.min(axis=0) - pad
-        x1, y1 = cells.max(axis=0) + pad + 1
+        pad = self._pad_cells()
+        x0, y0 = lo - pad
+        x1, y1 = hi + pad + 1
         # the window whose costs change, and around it the cells that can influence it
         ix0, iy0, ix1, iy1 = max(x0, 0), max(y0, 0), min(x1, W), min(y1, H)
         ox0, oy0, ox1, oy1 = max(x0 - pad, 0), max(y0 - pad, 0), min(x1 + pad, W), min(y1 + pad, H)
@@ -342,3 +378,25 @@ class Costmap:
         )
         self._dist_dirty = True
         self.version += 1
+
+
+def _merge_boxes(
+    boxes: list[tuple[np.ndarray, np.ndarray]], pad: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Union the cell boxes ``(lo, hi)`` whose windows (grown by ``pad``) overlap, until no
+    two do; the rest stay apart (one window across the map would cost more than two)."""
+    out = [(np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)) for lo, hi in boxes]
+    merged = True
+    while merged and len(out) > 1:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                (a0, a1), (b0, b1) = out[i], out[j]
+                if np.all(a0 - 2 * pad <= b1) and np.all(b0 - 2 * pad <= a1):
+                    out[i] = (np.minimum(a0, b0), np.maximum(a1, b1))
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return out

@@ -120,17 +120,18 @@ def remaining_path(points: np.ndarray, xy: np.ndarray) -> np.ndarray:
 def densify(points: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Samples ``(M, 2)`` along a polyline ``(K, 2)`` at most ``step_m`` apart (vertices
     included) and their arc length ``(M,)`` [m]."""
-    out = [points[:1]]
-    arc = [np.zeros(1)]
-    s0 = 0.0
-    for a, b in zip(points[:-1], points[1:], strict=True):
-        L = float(np.hypot(*(b - a)))
-        n = max(int(math.ceil(L / step_m)), 1)
-        t = np.arange(1, n + 1) / n
-        out.append(a + (b - a) * t[:, None])
-        arc.append(s0 + L * t)
-        s0 += L
-    return np.concatenate(out), np.concatenate(arc)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(pts) < 2:
+        return pts[:1].copy(), np.zeros(min(len(pts), 1))
+    seg = pts[1:] - pts[:-1]
+    L = np.hypot(seg[:, 0], seg[:, 1])
+    n = np.maximum(np.ceil(L / step_m).astype(np.int64), 1)
+    which = np.repeat(np.arange(len(L)), n)  # the segment of each sample
+    first = np.cumsum(n) - n  # index of each segment's first sample
+    t = (np.arange(len(which)) - first[which] + 1) / n[which]  # (0, 1] along its segment
+    s0 = np.concatenate([[0.0], np.cumsum(L)[:-1]])
+    out = pts[which] + seg[which] * t[:, None]
+    return np.concatenate([pts[:1], out]), np.concatenate([[0.0], s0[which] + L[which] * t])
 
 
 def find_blockers(costmap: Costmap, path_points: np.ndarray, robot_xy: np.ndarray) -> list[Blocker]:
@@ -158,29 +159,37 @@ def find_blockers(costmap: Costmap, path_points: np.ndarray, robot_xy: np.ndarra
     blockers: list[Blocker] = []
     keys = costmap.keys()
     cells = [costmap.footprint_cells(k) for k in keys]
+    sc = grid.world_to_cell(samples)
     if sum(len(c) for c in cells):
         owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(cells)])
         centres = grid.cell_to_world(np.concatenate(cells))
-        tree = cKDTree(centres)
         # the test of the costmap's cells (cost 253 within r_ins of a lethal cell, centre to
         # centre), applied to the cell each sample lies in: a path through free cells, as
-        # the planners make, is never blocked by the footprints it was planned around
-        sample_cells = grid.cell_to_world(grid.world_to_cell(samples))
-        near = tree.query_ball_point(sample_cells, r_ins + 1e-9)
+        # the planners make, is never blocked by the footprints it was planned around.
+        # Samples in the same cell share the test: each cell once, at its first sample
+        lo = sc.min(axis=0)
+        flat = (sc[:, 1] - lo[1]) * (int(sc[:, 0].max() - lo[0]) + 1) + (sc[:, 0] - lo[0])
+        _, first_j = np.unique(flat, return_index=True)
+        # the sample cells within r_ins of each footprint cell (few footprint cells, many
+        # sample cells: ask from the footprints' side)
+        near = cKDTree(grid.cell_to_world(sc[first_j])).query_ball_point(centres, r_ins + 1e-9)
+        counts = np.fromiter((len(h) for h in near), dtype=np.int64, count=len(near))
         first_arc: dict[int, tuple[float, int]] = {}
-        for j, hits in enumerate(near):
-            for h in hits:
-                o = int(owner[h])
-                if o not in first_arc:
-                    first_arc[o] = (float(arc[j]), j)
+        if counts.sum():
+            hit_j = first_j[np.concatenate([np.asarray(h, dtype=np.int64) for h in near])]
+            hit_owner = np.repeat(owner, counts)
+            first = np.full(len(cells), len(samples))
+            np.minimum.at(first, hit_owner, hit_j)  # each footprint's first sample met
+            met = np.flatnonzero(first < len(samples))
+            for o in met[np.argsort(first[met], kind="stable")].tolist():  # in path order
+                first_arc[o] = (float(arc[first[o]]), int(first[o]))
         for o, (s_along, j) in first_arc.items():
             cc = centres[owner == o]
             dist = float(np.hypot(cc[:, 0] - xy[0], cc[:, 1] - xy[1]).min())
             blockers.append(Blocker(keys[o], dist, s_along, samples[j].copy()))
     # static obstacles: a sample too close to a lethal cell of the map itself
-    ij = grid.world_to_cell(samples)
-    inb = grid.in_bounds(ij)
-    ijc = np.clip(ij, 0, [grid.width - 1, grid.height - 1])
+    inb = grid.in_bounds(sc)
+    ijc = np.clip(sc, 0, [grid.width - 1, grid.height - 1])
     static_bad = ~inb | (costmap.static_distance_m[ijc[:, 1], ijc[:, 0]] <= r_ins)
     if static_bad.any():
         j = int(np.argmax(static_bad))

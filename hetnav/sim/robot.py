@@ -93,16 +93,26 @@ class BodyClearance:
         self.obstacles = tuple(obstacles)
         prims = world_primitives(self.walls, self.obstacles)
         self.shapes: Shapes2D = prims.band(0.0, self.robot.height_m)
+        self._last: tuple[float, float, np.ndarray] | None = None  # (x, y, distances)
+
+    def _each(self, pose: Pose2D) -> np.ndarray:
+        """Signed distance from the body's axis to every shape (the last pose's is kept: a
+        step asks twice, before and after it moves)."""
+        if self._last is None or self._last[0] != pose.x or self._last[1] != pose.y:
+            d = self.shapes.signed_distance_each(np.array([[pose.x, pose.y]]))[0]
+            self._last = (pose.x, pose.y, d)
+        return self._last[2]
 
     def clearance(self, pose: Pose2D) -> float:
         """Distance [m] from the body's surface to the nearest geometry (< 0: penetrating)."""
-        d = self.shapes.signed_distance(np.array([[pose.x, pose.y]]))
-        return float(d[0] - self.robot.radius_m)
+        if len(self.shapes) == 0:
+            return math.inf
+        return float(self._each(pose).min() - self.robot.radius_m)
 
     def nearest(self, pose: Pose2D) -> tuple[float, int]:
         """Clearance [m] and the owner of the nearest shape (-1 wall, else obstacle index)."""
         if len(self.shapes) == 0:
             return math.inf, -1
-        d = self.shapes.signed_distance_each(np.array([[pose.x, pose.y]]))[0]
+        d = self._each(pose)
         k = int(np.argmin(d))
         return float(d[k] - self.robot.radius_m), int(self.shapes.owner[k])

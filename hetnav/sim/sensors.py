@@ -49,7 +49,8 @@ class Lidar:
         tos = froms.copy()
         tos[:, 0] += cfg.range_max_m * np.cos(ang)
         tos[:, 1] += cfg.range_max_m * np.sin(ang)
-        hits = self.client.call(p.rayTestBatch, froms.tolist(), tos.tolist())
+        # arrays go in as they are (the same rays, and no list conversion to pay for)
+        hits = self.client.call(p.rayTestBatch, froms, tos)
         frac = np.fromiter((h[2] if h[0] >= 0 else np.inf for h in hits), float, count=n)
         ranges = frac * cfg.range_max_m
         if rng is not None:

@@ -70,3 +70,20 @@ def test_log_sum_exp():
     assert log_sum_exp(x) == pytest.approx(-1000 + math.log(1 + math.exp(-1) + math.exp(-2)))
     assert log_sum_exp(np.array([-np.inf, -np.inf])) == -np.inf
     assert log_sum_exp(np.zeros(0)) == -np.inf
+
+
+def test_guided_draws_equal_numpys_search():
+    from hetnav.localization.resample import draw_from_cumulative
+
+    rng = np.random.default_rng(3)
+    for t in range(300):
+        n = int(rng.integers(1, 2000))
+        w = rng.random(n) ** int(rng.integers(1, 30))
+        if t % 3 == 0:
+            w[rng.random(n) < 0.5] = 0.0  # runs of empty intervals
+        w[0] += 1e-12
+        cw = np.cumsum(w)
+        cw /= cw[-1]
+        u = np.concatenate([rng.random(int(rng.integers(0, 2000))), [0.0, cw[0], 1 - 1e-16]])
+        want = np.minimum(np.searchsorted(cw, u, side="right"), n - 1)
+        assert np.array_equal(draw_from_cumulative(cw, u), want)
