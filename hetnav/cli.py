@@ -25,6 +25,8 @@ COMMAND_MODULES = (
     "hetnav.mapping.cli",
     "hetnav.perception.cli",
     "hetnav.episode_cli",
+    "hetnav.suite.cli",
+    "hetnav.report.cli",
 )
 
 EXIT_USAGE = 2

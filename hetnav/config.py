@@ -659,18 +659,25 @@ def from_mapping(cls: type, data: Any, source: str, prefix: str = "") -> Any:
         raise ConfigError(f"{source}: {prefix}{exc}") from None
 
 
-def load_toml(path: str | Path, cls: type = SimConfig) -> Any:
-    """Read ``path`` (TOML) into ``cls``; errors name the file and key."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The table of a TOML file; a missing, unreadable or invalid file is a one-line
+    :class:`ConfigError` naming it."""
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a folder, not a TOML file") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
-    return from_mapping(cls, data, str(p))
+
+
+def load_toml(path: str | Path, cls: type = SimConfig) -> Any:
+    """Read ``path`` (TOML) into ``cls``; errors name the file and key."""
+    return from_mapping(cls, read_toml(path), str(Path(path)))
 
 
 @dataclass(frozen=True)
@@ -917,6 +924,10 @@ class EpisodeConfig:
     new_obstacles: int = 2  # obstacles placed on or near the planned path after mapping
     kinds: tuple[str, ...] = _OBSTACLE_KINDS  # drawn from, in turn
     lateral_max_m: float = 0.6  # offset of a new obstacle's centre from the path
+    # fixed vertical extent of every new obstacle (the height stress sweep): its height
+    # (> 0; 0 draws it per episode) and its bottom above the floor (>= 0; < 0 draws it)
+    obstacle_height_m: float = 0.0
+    obstacle_z_min_m: float = -1.0
     min_gap_m: float = 2.5  # along the path, from the start, between obstacles, and to the goal
     timeout_s: float = 0.0  # 0: 40 s plus three times the shortest path at full speed
     goal_tolerance_m: float = 0.3
@@ -948,6 +959,14 @@ class EpisodeConfig:
             known = ", ".join(_OBSTACLE_KINDS)
             raise ValueError(f"kinds: each must be one of {known}, got {kinds}")
         object.__setattr__(self, "kinds", kinds)
+        if self.obstacle_height_m < 0 or self.obstacle_height_m > 3.0:
+            raise ValueError(
+                f"obstacle_height_m: must be in [0, 3] (0: drawn), got {self.obstacle_height_m}"
+            )
+        if self.obstacle_z_min_m > 3.0:
+            raise ValueError(
+                f"obstacle_z_min_m: must be <= 3 (< 0: drawn), got {self.obstacle_z_min_m}"
+            )
         for f in ("lateral_max_m", "timeout_s", "no_path_patience_s", "global_settle_s"):
             _nonneg(f, getattr(self, f))
         for f in ("min_gap_m", "goal_tolerance_m", "oracle_range_m"):

@@ -710,6 +710,8 @@ def run_episode(
             body_band=body,
             lateral_max_m=cfg.lateral_max_m,
             min_gap_m=cfg.min_gap_m,
+            height_m=cfg.obstacle_height_m if cfg.obstacle_height_m > 0 else None,
+            z_min_m=cfg.obstacle_z_min_m if cfg.obstacle_z_min_m >= 0 else None,
         )
         new = placed.obstacles
         log.notes.extend(placed.notes)

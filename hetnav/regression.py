@@ -15,6 +15,7 @@ Two kinds of check, both run by ``tests/regression`` and refreshed only on purpo
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,25 +92,39 @@ def worlds_dir() -> Path:
     return Path(__file__).resolve().parents[1] / "worlds"
 
 
-def _run(world: str, sensors: str, seed: int, settings: dict, cache: str | None, models):
-    from hetnav.config import EpisodeConfig
-    from hetnav.episode import run_episode
-
-    cfg = EpisodeConfig(sensors=sensors, **settings)
-    return run_episode(worlds_dir() / f"{world}.json", cfg, seed, cache_dir=cache, models=models)
+#: ``runner(world_file, sensors, seed, settings) -> EpisodeLog``: how an episode is run (the
+#: pytest plugin's ``run_episode`` fixture in the tests, :func:`direct_runner` otherwise)
+Runner = Callable[[Path, str, int, dict], Any]
 
 
-def run_episode_figures(ep: RegressionEpisode, cache: str | None = None, models=None) -> dict:
-    log = _run(ep.world, ep.sensors, ep.seed, ep.settings, cache, models)
+def direct_runner(cache: str | None = None, models=None) -> Runner:
+    """Episodes through :func:`hetnav.episode.run_episode`."""
+
+    def run(world: Path, sensors: str, seed: int, settings: dict):
+        from hetnav.config import EpisodeConfig
+        from hetnav.episode import run_episode
+
+        cfg = EpisodeConfig(sensors=sensors, **settings)
+        return run_episode(world, cfg, seed, cache_dir=cache, models=models)
+
+    return run
+
+
+def figures(log) -> dict:
+    """The compared figures of an episode's log."""
     d = log.summary()
     return {k: d[k] for k in FIGURES}
 
 
-def run_rate(rate: RegressionRate, cache: str | None = None, models=None) -> dict[str, Any]:
+def run_episode_figures(ep: RegressionEpisode, runner: Runner) -> dict:
+    return figures(runner(worlds_dir() / f"{ep.world}.json", ep.sensors, ep.seed, ep.settings))
+
+
+def run_rate(rate: RegressionRate, runner: Runner) -> dict[str, Any]:
     outcomes = []
     for k, seed in enumerate(rate.seeds):
         world = rate.worlds[k % len(rate.worlds)]
-        log = _run(world, rate.sensors, seed, rate.settings, cache, models)
+        log = runner(worlds_dir() / f"{world}.json", rate.sensors, seed, rate.settings)
         outcomes.append({"world": world, "seed": seed, "outcome": log.outcome})
     return {
         "successes": sum(o["outcome"] == "success" for o in outcomes),
@@ -174,7 +189,7 @@ def update_baselines(
     from hetnav.config import EpisodeConfig
     from hetnav.episode import _load_models
 
-    models = _load_models(EpisodeConfig(), None)
+    runner = direct_runner(cache, _load_models(EpisodeConfig(), None))
     out: dict[str, Any] = {
         "about": "hetnav closed-loop regression baselines; refresh with `hetnav baseline update`",
         "tolerances": TOLERANCES,
@@ -182,9 +197,9 @@ def update_baselines(
         "rates": {},
     }
     for ep in tqdm(EPISODES, desc="regression episodes", disable=not progress):
-        out["episodes"][ep.name] = run_episode_figures(ep, cache, models)
+        out["episodes"][ep.name] = run_episode_figures(ep, runner)
     for rate in tqdm(RATES, desc="regression rates", disable=not progress):
-        out["rates"][rate.name] = run_rate(rate, cache, models)
+        out["rates"][rate.name] = run_rate(rate, runner)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n", encoding="utf-8")

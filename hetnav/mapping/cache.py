@@ -17,12 +17,12 @@ import hashlib
 import json
 import os
 import zipfile
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from hetnav.config import SimConfig, SlamConfig
+from hetnav.config import CameraConfig, SimConfig, SlamConfig
 from hetnav.errors import SimulationError
 from hetnav.types import OccupancyGrid, Pose2D
 from hetnav.worldgen.spec import WorldSpec
@@ -65,12 +65,14 @@ def default_cache_dir() -> Path:
 
 
 def map_key(spec: WorldSpec, sim: SimConfig, slam: SlamConfig, seed: int = MAPPING_SEED) -> str:
-    """The SHA-256 of what determines a world's SLAM map."""
+    """The SHA-256 of what determines a world's SLAM map (the camera does not: the drive
+    renders no images, so every camera size shares one map)."""
+    drive = replace(sim, camera=CameraConfig(), render_camera=False, render_stereo=False)
     payload = json.dumps(
         {
             "version": CACHE_VERSION,
             "world": spec.to_json(),
-            "sim": asdict(sim),
+            "sim": asdict(drive),
             "slam": asdict(slam),
             "seed": seed,
         },

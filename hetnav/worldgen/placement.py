@@ -104,6 +104,8 @@ def place_on_path(
     min_gap_m: float = 2.5,
     passage_margin_m: float = 0.25,
     colour: tuple[float, float, float] | None = None,
+    height_m: float | None = None,
+    z_min_m: float | None = None,
 ) -> Placement:
     """Place one obstacle of each of ``kinds`` along ``path (K, 2)`` [m] (module docstring).
 
@@ -111,6 +113,10 @@ def place_on_path(
     goal; it is cut into one slot per obstacle and each is aimed at a uniform arc length in
     its slot, so consecutive obstacles are about a slot apart. A kind that fits nowhere
     after its attempts is left out and named in ``notes``.
+
+    ``height_m`` / ``z_min_m`` fix every obstacle's vertical extent (the height stress
+    sweep); the sizes are still drawn, so the same seed places the same footprints whatever
+    the heights.
     """
     from hetnav.worldgen.generators.base import random_obstacle_colour
 
@@ -153,6 +159,8 @@ def place_on_path(
             normal = np.array([-tangent[1], tangent[0]])
             c = p + normal * float(rng.uniform(-lateral_max_m, lateral_max_m))
             L, W, H, z0 = random_dimensions(kind, rng)
+            H = H if height_m is None else float(height_m)
+            z0 = z0 if z_min_m is None else float(z_min_m)
             yaw = float(rng.uniform(-math.pi, math.pi))
             col = colour if colour is not None else random_obstacle_colour(rng)
             o = Obstacle(kind, float(c[0]), float(c[1]), yaw, L, W, H, z0, col)  # type: ignore[arg-type]

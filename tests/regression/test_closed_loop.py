@@ -4,6 +4,8 @@
 Each fixed episode's figures must stay within the tolerances of hetnav.regression.TOLERANCES
 (units in their names) and its outcome must not change; each stochastic rate is gated by a
 Wilson interval (hetnav.regression.rate_gate), a statistical statement rather than a retry.
+The episodes run through hetnav's own pytest plugin (the run_episode fixture), so
+`pytest tests/regression --hetnav-report=DIR` writes their HTML report.
 """
 
 from __future__ import annotations
@@ -29,17 +31,14 @@ def baselines():
     return load_baselines(BASELINE_FILE)
 
 
-@pytest.fixture(scope="module")
-def cache(map_cache):
-    return str(map_cache)
+@pytest.fixture
+def runner(run_episode):
+    """Episodes through the pytest plugin's fixture (--hetnav-report reports them)."""
 
+    def run(world, sensors, seed, settings):
+        return run_episode(world=world, config=sensors, seed=seed, **settings)
 
-@pytest.fixture(scope="module")
-def models():
-    from hetnav.config import EpisodeConfig
-    from hetnav.episode import _load_models
-
-    return _load_models(EpisodeConfig(), None)
+    return run
 
 
 def test_every_regression_run_has_a_baseline(baselines):
@@ -47,16 +46,18 @@ def test_every_regression_run_has_a_baseline(baselines):
     assert sorted(baselines["rates"]) == sorted(r.name for r in RATES)
 
 
+@pytest.mark.hetnav_episode
 @pytest.mark.parametrize("ep", EPISODES, ids=lambda e: e.name)
-def test_episode_matches_its_baseline(ep, baselines, cache, models):
-    now = run_episode_figures(ep, cache, models)
+def test_episode_matches_its_baseline(ep, baselines, runner):
+    now = run_episode_figures(ep, runner)
     bad = compare_episode(baselines["episodes"][ep.name], now)
     assert not bad, f"{ep.name}: " + "; ".join(bad)
 
 
+@pytest.mark.hetnav_episode
 @pytest.mark.parametrize("rate", RATES, ids=lambda r: r.name)
-def test_success_rate_is_not_significantly_worse(rate, baselines, cache, models):
-    now = run_rate(rate, cache, models)
+def test_success_rate_is_not_significantly_worse(rate, baselines, runner):
+    now = run_rate(rate, runner)
     base = baselines["rates"][rate.name]
     ok, why = rate_gate(base["successes"], now["successes"], now["trials"], base["trials"])
     assert ok, f"{rate.name}: {why}; outcomes {now['outcomes']}"

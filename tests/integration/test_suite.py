@@ -1,0 +1,292 @@
+"""Suites: the file format and its errors, the matrix, running with 1 and 2 workers and on Ray,
+resuming after SIGINT and SIGKILL, and retrying a failed episode."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hetnav.cli import main
+from hetnav.errors import ConfigError, UsageError
+from hetnav.suite import load_suite, resolve_suite, run_suite
+from hetnav.suite.runner import TIMING_KEYS, _Local, final_results, read_results
+
+REPO = Path(__file__).resolve().parents[2]
+
+# a short straight corridor and the ground-truth map: a LiDAR episode takes about a second
+TINY = """
+name = "tiny"
+configs = ["lidar", "oracle"]
+repetitions = 2
+seed = 3
+[[worlds]]
+generator = "corridor"
+seeds = [100, 100]
+params = { layout = "straight", length_m = 10.0, width_m = 2.0, doors = 0, alcoves = 0 }
+[episode]
+map = "ground_truth"
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path) -> Path:
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY, encoding="utf-8")
+    return p
+
+
+def _lines(out: Path) -> dict[str, dict]:
+    """The final line of every episode, timings aside."""
+    rows = {}
+    for d in final_results(out):
+        rows[d["id"]] = {k: v for k, v in d.items() if k not in (*TIMING_KEYS, "attempt")}
+    return rows
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, dict]:
+    """The tiny suite run once, uninterrupted, with one worker."""
+    d = tmp_path_factory.mktemp("suite")
+    (d / "tiny.toml").write_text(TINY, encoding="utf-8")
+    out = d / "ref"
+    run = run_suite(load_suite(d / "tiny.toml"), out, progress=False)
+    assert run.ok == run.total == 4
+    return d / "tiny.toml", _lines(out)
+
+
+# -- the file ------------------------------------------------------------------------------
+
+
+def test_presets_load_and_expand():
+    for name in ("smoke", "default", "paper", "heights"):
+        s = resolve_suite(name)
+        eps = s.episodes()
+        assert eps and len({e.id for e in eps}) == len(eps)
+    h = resolve_suite("heights")
+    labels = {e.variant["label"] for e in h.episodes()}
+    assert "slab-z0.80-h0.10" in labels and "box-z0.00-h0.12" in labels
+
+
+def test_every_configuration_runs_the_same_seeds(tiny):
+    eps = load_suite(tiny).episodes()
+    seeds = {c: [e.seed for e in eps if e.config == c] for c in ("lidar", "oracle")}
+    assert seeds["lidar"] == seeds["oracle"] == [3, 4]
+    assert [e.index for e in eps] == list(range(len(eps)))
+    assert eps[0].id == "corridor-100/lidar/r000"
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ('configs = ["lidar"]\n[[worlds]]\nfile = "corridor-3.json"\nbogus = 1', "bogus"),
+        ('configs = ["radar"]\n[[worlds]]\nfile = "corridor-3.json"', "configs"),
+        ('configs = ["lidar"]', "worlds"),
+        ('configs = ["lidar"]\n[[worlds]]\nfile = "nowhere.json"', "worlds[0].file"),
+        (
+            'configs = ["lidar"]\nrepetitions = 0\n[[worlds]]\nfile = "corridor-3.json"',
+            "repetitions",
+        ),
+        (
+            'configs = ["lidar"]\n[[worlds]]\nfile = "corridor-3.json"\n[episode]\ndepth = "x"',
+            "episode.depth",
+        ),
+        (
+            'configs = ["lidar"]\n[[worlds]]\ngenerator = "corridor"\nseeds = [3, 1]',
+            "worlds[0].seeds",
+        ),
+        (
+            'configs = ["lidar"]\n[[worlds]]\nfile = "corridor-3.json"\n'
+            '[[obstacles.sweep]]\nkind = "slab"\nz_min_m = [0.1, "high"]',
+            "obstacles.sweep[0].z_min_m",
+        ),
+        (
+            'configs = ["lidar"]\n[[worlds]]\nfile = "corridor-3.json"\n'
+            '[[obstacles.sweep]]\nkind = "slab"\nheight_m = [0.1, 9.0]',
+            "obstacles.sweep[0].height_m",
+        ),
+        ("configs = [", "invalid TOML"),
+    ],
+)
+def test_a_bad_suite_file_names_the_key(tmp_path, capsys, text, key):
+    p = tmp_path / "bad.toml"
+    p.write_text(text, encoding="utf-8")
+    with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
+        load_suite(p)
+    rc = main(["suite", str(p), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and str(p) in err and "Traceback" not in err
+    assert not (tmp_path / "out" / "results.jsonl").exists()
+
+
+def test_unknown_preset_is_a_one_line_error(capsys):
+    assert main(["suite", "nightly"]) == 2
+    assert "neither a preset" in capsys.readouterr().err
+
+
+# -- running -------------------------------------------------------------------------------
+
+
+def test_two_workers_give_the_same_results(reference, tmp_path):
+    path, want = reference
+    out = tmp_path / "two"
+    run = run_suite(load_suite(path), out, workers=2, progress=False)
+    assert run.ok == 4 and _lines(out) == want
+    # every line carries the figures a CI gate reads
+    for d in want.values():
+        for k in ("success", "collision", "spl", "barn_score", "cause", "config", "world", "seed"):
+            assert k in d
+        assert (out / d["log"]).is_file()
+
+
+def test_a_finished_folder_is_not_overwritten(reference, tmp_path):
+    path, _ = reference
+    out = tmp_path / "once"
+    run_suite(load_suite(path), out, progress=False, limit=1)
+    before = (out / "results.jsonl").read_bytes()
+    with pytest.raises(UsageError, match="--resume"):
+        run_suite(load_suite(path), out, progress=False)
+    other = dataclasses.replace(load_suite(path), seed=9)
+    with pytest.raises(UsageError, match="another suite"):
+        run_suite(other, out, resume=True, progress=False)
+    assert (out / "results.jsonl").read_bytes() == before
+
+
+def test_resume_runs_only_the_missing_episodes(reference, tmp_path):
+    path, want = reference
+    out = tmp_path / "part"
+    run_suite(load_suite(path), out, progress=False, limit=3)
+    assert len(read_results(out / "results.jsonl")[0]) == 3
+    run = run_suite(load_suite(path), out, resume=True, progress=False)
+    assert run.skipped == 3 and run.ran == 1
+    assert len(read_results(out / "results.jsonl")[0]) == 4 and _lines(out) == want
+
+
+def test_a_failed_episode_is_recorded_and_retried_once(reference, tmp_path, monkeypatch):
+    import hetnav.episode as episode
+
+    path, want = reference
+    real = episode.run_episode
+    calls = {"n": 0}
+
+    def flaky(*a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("simulated crash\nsecond line")
+        return real(*a, **kw)
+
+    monkeypatch.setattr(episode, "run_episode", flaky)
+    out = tmp_path / "flaky"
+    run = run_suite(load_suite(path), out, progress=False)
+    lines = read_results(out / "results.jsonl")[0]
+    errors = [d for d in lines if d["status"] == "error"]
+    assert len(errors) == 1 and errors[0]["attempt"] == 1
+    assert errors[0]["error"] == "RuntimeError: simulated crash second line"
+    retried = [d for d in lines if d["id"] == errors[0]["id"]]
+    assert [d["status"] for d in retried] == ["error", "ok"] and retried[1]["attempt"] == 2
+    assert run.ok == 4 and run.failed == 0 and _lines(out) == want
+
+
+def _die_first_time(item: dict, marker: str) -> str:
+    """A worker function that kills its process the first time it sees item "b"."""
+    m = Path(marker)
+    if item["id"] == "b" and not m.exists():
+        m.write_text("x")
+        os._exit(3)
+    return item["id"]
+
+
+def test_a_dead_worker_is_reported_and_the_pool_rebuilt(tmp_path):
+    items = [{"id": k} for k in "abcd"]
+    with _Local(2) as pool:
+        got = list(pool.map_unordered(_die_first_time, items, (str(tmp_path / "m"),)))
+        dead = [it["id"] for it, res, why in got if why]
+        assert "b" in dead and all("died" in why for _, _, why in got if why)
+        again = list(pool.map_unordered(_die_first_time, [{"id": d} for d in dead], ("",)))
+    done = {res for _, res, why in got + again if not why}
+    assert done == set("abcd")
+
+
+def test_a_truncated_last_line_is_repaired_on_resume(reference, tmp_path):
+    path, want = reference
+    out = tmp_path / "cut"
+    run_suite(load_suite(path), out, progress=False, limit=2)
+    res = out / "results.jsonl"
+    res.write_bytes(res.read_bytes() + b'{"id": "corridor-100/lidar/r0')  # killed mid-write
+    lines, note = read_results(res)
+    assert len(lines) == 2 and "line 3 is incomplete" in note
+    res_bytes = res.read_bytes()
+    bad = tmp_path / "bad.jsonl"
+    bad.write_bytes(res_bytes.replace(b"\n", b"\nnot json\n", 1))
+    with pytest.raises(UsageError, match=r"bad.jsonl: line 2: not valid JSON"):
+        read_results(bad)
+    run = run_suite(load_suite(path), out, resume=True, progress=False)
+    assert run.repaired and run.ran == 2 and _lines(out) == want
+
+
+def _start(args: list[str], err: Path) -> subprocess.Popen:
+    with open(err, "w", encoding="utf-8") as f:  # the child keeps its own descriptor
+        return subprocess.Popen(
+            [sys.executable, "-m", "hetnav.cli", *args],
+            cwd=REPO,
+            stdout=subprocess.DEVNULL,
+            stderr=f,
+        )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_interrupting_and_resuming_loses_and_duplicates_nothing(reference, tmp_path, sig):
+    path, want = reference
+    out = tmp_path / f"sig{int(sig)}"
+    err = tmp_path / "stderr.txt"
+    proc = _start(["suite", str(path), "--out", str(out), "--quiet", "--workers", "2"], err)
+    res = out / "results.jsonl"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline:
+        if res.exists() and res.read_bytes().count(b"\n") >= 1:
+            break
+        if proc.poll() is not None:
+            pytest.fail(f"the suite ended before it was interrupted: {err.read_text()}")
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    proc.wait(timeout=120)
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "--resume" in err.read_text()
+    n_before = len(read_results(res)[0])
+    assert 1 <= n_before <= 4
+    assert main(["suite", str(path), "--out", str(out), "--resume", "--quiet"]) == 0
+    lines = read_results(res)[0]
+    ok = [d["id"] for d in lines if d["status"] == "ok"]
+    assert sorted(ok) == sorted(want) and len(ok) == len(set(ok))  # nothing lost, nothing twice
+    assert _lines(out) == want
+
+
+@pytest.mark.slow
+def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path):
+    pytest.importorskip("ray", reason="Ray is the optional `ray` extra")
+    path, want = reference
+    out = tmp_path / "ray"
+    run = run_suite(load_suite(path), out, workers=2, backend="ray", progress=False)
+    assert run.ok == 4 and _lines(out) == want
+
+
+def test_ray_absent_or_unreachable_is_a_one_line_error(reference, tmp_path, capsys):
+    path, _ = reference
+    try:
+        import ray  # noqa: F401
+
+        args = ["--address", "127.0.0.1:9"]  # nothing listens there
+    except ImportError:
+        args = []
+    rc = main(
+        ["suite", str(path), "--out", str(tmp_path / "r"), "--backend", "ray", "--quiet", *args]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Ray" in err
