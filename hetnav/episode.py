@@ -1033,7 +1033,10 @@ def _score_beliefs(
                 "+".join(n for n, f in (("lidar", b.lidar), ("camera", b.camera)) if f) or sensors
             )
         if true_d <= LOCALIZATION_SAMPLE_RANGE_M:
-            pts = np.concatenate([b.points for b in on])
+            # like against like (hetnav.metrics): the band's footprint against the band's cut
+            pts = np.concatenate([b.footprint if tr.in_band else b.points for b in on])
+            if not len(pts):
+                continue
             believed = float(np.min(np.hypot(pts[:, 0] - xy_est[0], pts[:, 1] - xy_est[1])))
             tr.errors.append(obstacle_localization_error(believed, true_d))
 

@@ -41,7 +41,10 @@ included) and ``p`` the length of the path the robot actually drove:
   obstacle's surface when a belief first lies on it [m];
 * obstacle localization error: the mean absolute difference between the distance the stack
   believed (from its estimated pose to its nearest point of the obstacle) and the true one
-  (from the true pose to the obstacle's nearest surface) [m];
+  (from the true pose to the obstacle's nearest surface) [m]; for an obstacle that reaches
+  into the robot's height band both sides count only what lies in the band (the believed
+  footprint against the band's cut of the obstacle: a table's top above the robot is not
+  what it must keep clear of, its legs are), for one above the band its whole self;
 * perception gap: the mean absolute difference between the clearance the stack believed
   (its estimated pose against its costmap's lethal cells) and the true clearance, and its
   largest overestimate (believed minus true: room the stack thought it had but had not) [m].

@@ -128,10 +128,13 @@ def _suite(args: argparse.Namespace) -> int:
     res.name = f"suite-{suite.name}"
     res.notes.append(
         f"{run.total} episodes: {run.skipped} already recorded, {run.ran} attempts now "
-        f"({run.ok} ok, {run.failed} failed twice) in {run.wall_s:.0f} s with "
-        f"{args.workers} {args.backend} worker(s); results in {out / 'results.jsonl'}"
+        f"({run.ok} ok, {run.failed} failed twice) in {run.wall_s:.0f} s (SLAM maps "
+        f"{run.maps_s:.0f} s) with {args.workers} {args.backend} worker(s); results in "
+        f"{out / 'results.jsonl'}"
     )
     res.figures["wall_s"] = run.wall_s
+    res.figures["maps_s"] = run.maps_s
+    res.figures["episodes_wall_s"] = run.wall_s - run.maps_s
     res.figures["workers"] = args.workers
     res.figures["backend"] = args.backend
     emit(res, json_path=args.json, out_dir=out, command="suite")

@@ -61,6 +61,7 @@ class SuiteRun:
     ran: int = 0  # attempts made by this run
     skipped: int = 0  # already in results.jsonl (resume)
     wall_s: float = 0.0
+    maps_s: float = 0.0  # of which building (or finding) the SLAM maps
     repaired: str = ""  # a note when a truncated last line was cut
     results: list[dict[str, Any]] = field(default_factory=list)
 
@@ -409,6 +410,7 @@ def run_suite(
             for t in todo:
                 if t.settings.get("map", "slam") == "slam":
                     need.setdefault(t.world.name, t.world.to_dict())
+            t_maps = time.perf_counter()
             if need:
                 mbar = tqdm(
                     total=len(need), desc="maps", unit="world", disable=not progress, leave=False
@@ -417,6 +419,7 @@ def run_suite(
                 for _ in pool.map_unordered(build_map, list(need.values()), (cache_dir,)):
                     mbar.update(1)
                 mbar.close()
+            run.maps_s = time.perf_counter() - t_maps
             bar = tqdm(total=len(todo), desc=f"suite {suite.name}", unit="ep", disable=not progress)
             queue = [t.to_dict() for t in todo]
             while queue:
