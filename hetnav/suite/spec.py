@@ -28,9 +28,11 @@ settings; :func:`load_suite` validates it (every error names the file and the ke
     [episode]                         # any hetnav.config.EpisodeConfig field
     depth = "noise_model"
 
-Every configuration runs the same episodes: an episode's seed depends on its repetition
-only, so the same seed places the same obstacles (whatever their heights) in every
-configuration and variant. An episode's id is ``WORLD/CONFIG[/VARIANT]/rNNN``.
+Every configuration runs the same episodes: the seed of repetition ``r`` in the ``k``-th
+world is ``seed + k * repetitions + r``, whatever the configuration and variant, so the same
+seed places the same obstacles (whatever their heights) in every configuration and variant,
+and over the worlds the seeds run on (and the obstacle kinds, drawn in turn by seed, with
+them). An episode's id is ``WORLD/CONFIG[/VARIANT]/rNNN``.
 """
 
 from __future__ import annotations
@@ -148,7 +150,7 @@ class Suite:
         """Every episode, in the suite's order: world, configuration, variant, repetition."""
         out: list[EpisodeTask] = []
         variants = list(self.sweep) or [{}]
-        for w in self.worlds:
+        for wi, w in enumerate(self.worlds):
             for c in self.configs:
                 for v in variants:
                     for r in range(self.repetitions):
@@ -170,7 +172,7 @@ class Suite:
                                 len(out),
                                 w,
                                 c,
-                                self.seed + r,
+                                self.seed + wi * self.repetitions + r,
                                 {k: val for k, val in v.items()},
                                 settings,
                             )
