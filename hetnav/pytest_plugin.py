@@ -93,8 +93,11 @@ class EpisodeRecorder:
             except OSError as exc:
                 raise pytest.UsageError(f"--hetnav-report {out}: {exc.strerror}") from None
             res = out / "results.jsonl"
-            if res.exists():  # a report is of one run: the old results move aside
-                res.replace(out / "results.previous.jsonl")
+            if res.exists():  # a report is of one run: the old results move aside, kept
+                k = 1
+                while (out / f"results.previous-{k}.jsonl").exists():
+                    k += 1
+                res.replace(out / f"results.previous-{k}.jsonl")
 
     def record(self, nodeid: str, log) -> dict[str, Any]:
         """Append one episode of test ``nodeid`` (its first is ``nodeid``, then ``#2``...)."""

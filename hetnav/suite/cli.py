@@ -201,7 +201,10 @@ def _heights(args: argparse.Namespace) -> int:
             raise UsageError(f"--reps: must be >= 1, got {args.reps}")
         suite = dataclasses.replace(suite, repetitions=args.reps)
     out, run = _run(args, suite)
-    rows = height_bins(final_results(out))
+    results = final_results(out)
+    rows = height_bins(results)
+    # an episode whose obstacle found no place on the path has nothing to say about heights
+    unplaced = [r["id"] for r in results if r["status"] == "ok" and not r.get("obstacles")]
     _atomic_json(out / "heights_bins.json", rows)
     png = plot_heights(rows, out / "heights.png")
     res = BenchResult("heights")
@@ -217,7 +220,17 @@ def _heights(args: argparse.Namespace) -> int:
                 f"error {r['obstacle_error_m']:.3f} m, n {r['n']}",
             )
         )
-    res.figures = {**figures(rows), "wall_s": run.wall_s, "episodes": run.total}
+    res.figures = {
+        **figures(rows),
+        "wall_s": run.wall_s,
+        "episodes": run.total,
+        "unplaced_episodes": len(unplaced),
+    }
     res.notes.append(f"{run.total} episodes in {out}; figure {png}; bins in heights_bins.json")
+    if unplaced:
+        res.notes.append(
+            f"{len(unplaced)} episodes left out: their obstacle found no place in the way "
+            f"(first: {unplaced[0]})"
+        )
     emit(res, json_path=args.json, out_dir=out, command="stress")
     return 0

@@ -60,8 +60,12 @@ def _thin(cloud: np.ndarray | None, rng: np.random.Generator) -> list[list[float
     return np.round(c, 4).tolist()
 
 
-def run_fusion_eval(config: dict[str, Any], out: Path, *, progress: bool = True) -> Path:
-    """Run the experiment and write ``out/fusion_eval.json`` (and the two figures)."""
+def run_fusion_eval(
+    config: dict[str, Any], out: Path, *, progress: bool = True, **placements: Any
+) -> Path:
+    """Run the experiment and write ``out/fusion_eval.json`` (and the two figures).
+    ``placements``: ``kinds`` / ``distances`` of :func:`hetnav.fusion.evaluate.evaluate`
+    (default: all of them)."""
     from hetnav.fusion.evaluate import evaluate
     from hetnav.fusion.figures import plot_clouds, plot_error_vs_distance
     from hetnav.suite.spec import WORLDS_DIR
@@ -72,6 +76,7 @@ def run_fusion_eval(config: dict[str, Any], out: Path, *, progress: bool = True)
         frames=int(config["frames"]),
         seed=0,
         progress=progress,
+        **placements,
     )
     samples = rep["samples"]
     rng = np.random.default_rng(0)

@@ -335,8 +335,9 @@ def _prepare(suite: Suite, out: Path, tasks: list[EpisodeTask], resume: bool) ->
             have = json.loads(sj.read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise UsageError(f"{sj}: not JSON ({exc}); choose another --out") from None
-        same = [e.get("id") for e in have.get("episodes", [])] == [t.id for t in tasks]
-        if not same or have.get("episodes") != json.loads(json.dumps(want["episodes"])):
+        if not isinstance(have, dict):
+            raise UsageError(f"{sj}: not a suite description; choose another --out")
+        if have.get("episodes") != json.loads(json.dumps(want["episodes"])):
             raise UsageError(
                 f"{out}: holds results of another suite ({have.get('suite', {}).get('name')!r}"
                 " or other settings); choose another --out"

@@ -4,6 +4,7 @@ resuming after SIGINT and SIGKILL, and retrying a failed episode."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -290,3 +291,73 @@ def test_ray_absent_or_unreachable_is_a_one_line_error(reference, tmp_path, caps
     )
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "Ray" in err
+
+
+def test_the_paper_experiment_writes_what_the_report_reads(tmp_path):
+
+    from hetnav.report import write_report
+    from hetnav.suite.paper import run_fusion_eval
+
+    cfg = {"sources": ["ground_truth"], "frames": 1}
+    path = run_fusion_eval(
+        cfg, tmp_path / "fusion", progress=False, kinds=("box",), distances=(1.5, 3.0)
+    )
+    doc = json.loads(path.read_text())
+    bins = doc["sources"]["ground_truth"]["bins"]
+    assert [b["distance_m"] for b in bins] == [1.5, 3.0]
+    for b in bins:
+        for k in ("camera_err_m", "lidar_err_m", "fused_err_m"):
+            assert set(b[k]) == {"mean", "std", "p25", "p75", "n"}
+    assert doc["clouds"] and all(len(c["fused"]) <= 1500 for c in doc["clouds"])
+    assert (tmp_path / "fusion" / "error_vs_distance.png").is_file()
+    # a suite folder with it: the report draws Fig. 7 and 8 from it
+    (tmp_path / "suite.json").write_text(json.dumps({"name": "p", "episodes": []}))
+    (tmp_path / "results.jsonl").write_text("")
+    html = write_report(tmp_path).read_text(encoding="utf-8")
+    assert "no fusion evaluation" not in html
+
+
+def test_stress_heights_bins_and_draws_a_sweep(tmp_path, capsys):
+    from hetnav.suite.heights import relation
+
+    assert relation(0.0, 0.2, 0.3, 0.6) == "below"
+    assert relation(0.2, 0.3, 0.3, 0.6) == "across"
+    assert relation(0.35, 0.45, 0.3, 0.6) == "above_in_band"
+    assert relation(0.6, 0.7, 0.3, 0.6) == "above_robot"
+    suite = tmp_path / "sweep.toml"
+    suite.write_text(
+        TINY.replace('name = "tiny"', 'name = "sweep"')
+        .replace("repetitions = 2", "repetitions = 1")
+        .replace("seed = 3", "seed = 0")
+        + '[obstacles]\ncount = 1\n[[obstacles.sweep]]\nkind = "slab"\nheight_m = 0.1\n'
+        "z_min_m = [0.05, 0.4]\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "h"
+    rc = main(
+        [
+            "stress",
+            "heights",
+            "--suite",
+            str(suite),
+            "--out",
+            str(out),
+            "--quiet",
+            "--json",
+            str(tmp_path / "h.json"),
+        ]
+    )
+    assert rc == 0
+    rows = json.loads((out / "heights_bins.json").read_text())
+    assert {(r["config"], r["relation"]) for r in rows} == {
+        (c, rel) for c in ("lidar", "oracle") for rel in ("below", "above_in_band")
+    }
+    by = {(r["config"], r["relation"]): r for r in rows}
+    # the LiDAR's plane misses both slabs and it drives into them; the oracle sees both
+    assert by[("lidar", "below")]["detection_rate"] == 0.0
+    assert by[("lidar", "below")]["collision_rate"] == 1.0
+    assert by[("oracle", "below")]["collision_rate"] == 0.0
+    assert by[("oracle", "above_in_band")]["collision_rate"] == 0.0
+    assert (out / "heights.png").is_file()
+    figs = json.loads((tmp_path / "h.json").read_text())
+    assert figs["collision_rate_lidar_below"] == 1.0 and figs["episodes"] == 4
