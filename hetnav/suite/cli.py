@@ -153,7 +153,7 @@ def write_baseline(name: str, figures: dict, configs, path: Path) -> None:
         "spl_mean": "spl_mean_{c}",
         "barn_mean": "barn_mean_{c}",
         "min_clearance_m": "min_clearance_m_mean_{c}",
-        "obstacle_error_m": "obstacle_error_m_{c}",
+        "obstacle_error_m": "obstacle_error_m_mean_{c}",  # as the report computes it
         "detection_rate": "detection_rate_{c}",
         "episodes": "episodes_{c}",
     }

@@ -361,3 +361,30 @@ def test_stress_heights_bins_and_draws_a_sweep(tmp_path, capsys):
     assert (out / "heights.png").is_file()
     figs = json.loads((tmp_path / "h.json").read_text())
     assert figs["collision_rate_lidar_below"] == 1.0 and figs["episodes"] == 4
+
+
+def test_the_cli_writes_figures_and_a_baseline_the_report_reads(reference, tmp_path, capsys):
+    from hetnav.report import write_report
+
+    path, want = reference
+    out, base = tmp_path / "cli", tmp_path / "base.json"
+    rc = main(
+        [
+            "suite",
+            str(path),
+            "--out",
+            str(out),
+            "--quiet",
+            "--json",
+            str(tmp_path / "f.json"),
+            "--baseline-out",
+            str(base),
+        ]
+    )
+    assert rc == 0 and _lines(out) == want
+    figs = json.loads((tmp_path / "f.json").read_text())
+    b = json.loads(base.read_text())
+    assert set(b["configs"]) == {"lidar", "oracle"}
+    assert b["configs"]["oracle"]["success_rate"] == figs["success_rate_oracle"] == 1.0
+    html = write_report(out, baseline=base).read_text(encoding="utf-8")
+    assert "no baseline" not in html
