@@ -64,7 +64,11 @@ def _worker(task: tuple) -> dict[str, Any]:
     # whatever --workers is (and two workers share the 2 cores without oversubscribing)
     torch.set_num_threads(1)
     cfg = EpisodeConfig(**cfg_kwargs)
-    models = _MODELS.setdefault("m", _load_models(cfg, None)) if cfg.uses_camera else None
+    models = None
+    if cfg.uses_camera:
+        if "m" not in _MODELS:  # once per worker (setdefault would load every time)
+            _MODELS["m"] = _load_models(cfg, None)
+        models = _MODELS["m"]
     log = run_episode(world, cfg, seed, cache_dir=cache, models=models)
     if logs:
         log.save(Path(logs) / f"{log.world}-{cfg.sensors}-{seed}.json")

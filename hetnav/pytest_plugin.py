@@ -216,7 +216,9 @@ def run_episode(request, hetnav_world, hetnav_cache):
         models = None
         if cfg.uses_camera:
             key = f"{cfg.segmentation}/{cfg.depth}"
-            models = rec.models.setdefault(key, _load_models(cfg, None))
+            if key not in rec.models:  # once per session (setdefault would load every time)
+                rec.models[key] = _load_models(cfg, None)
+            models = rec.models[key]
         log = _run(spec, cfg, s, cache_dir=hetnav_cache, models=models)
         rec.record(request.node.nodeid, log)
         request.node.stash.setdefault(_LOGS, []).append(log)

@@ -161,7 +161,9 @@ def run_task(task: dict[str, Any], out: str, cache: str | None) -> dict[str, Any
         models = None
         if cfg.uses_camera:
             key = f"{cfg.segmentation}/{cfg.depth}"
-            models = _MODELS.setdefault(key, _load_models(cfg, None))
+            if key not in _MODELS:  # once per worker (setdefault would load every time)
+                _MODELS[key] = _load_models(cfg, None)
+            models = _MODELS[key]
         log = run_episode(spec, cfg, int(task["seed"]), cache_dir=cache, models=models)
         rel = f"{EPISODES}/{log_name(task['id'])}"
         log.save(Path(out) / rel)
