@@ -126,10 +126,6 @@ class EpisodeTask:
             "settings": self.settings,
         }
 
-    @property
-    def log_name(self) -> str:
-        return log_name(self.id)
-
 
 @dataclass(frozen=True)
 class Suite:
