@@ -115,8 +115,9 @@ def place_on_path(
     after its attempts is left out and named in ``notes``.
 
     ``height_m`` / ``z_min_m`` fix every obstacle's vertical extent (the height stress
-    sweep); the sizes are still drawn, so the same seed places the same footprints whatever
-    the heights.
+    sweep); the sizes are still drawn, so a seed makes the same draws whatever the heights
+    (and the same footprints, unless a height changes whether a drawn place leaves the
+    world passable, as one above the robot's band always does).
     """
     from hetnav.worldgen.generators.base import random_obstacle_colour
 
