@@ -2,7 +2,9 @@
 
 Sub-commands live in their own modules; each exposes ``register(subparsers)`` and is listed in
 :data:`COMMAND_MODULES`. Every error a user can cause prints one line
-``hetnav: error: ...`` on stderr and exits with code 2 (``--debug`` shows the traceback).
+``hetnav: error: ...`` on stderr and exits with code 2 (``--debug`` shows the traceback); so
+does an ``OSError`` on a path no reader or writer turned into a :class:`HetnavError` first
+(an output under a file, a folder that cannot be created).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from hetnav import __version__
-from hetnav.errors import HetnavError
+from hetnav.errors import HetnavError, UsageError
 
 __all__ = ["COMMAND_MODULES", "build_parser", "main"]
 
@@ -69,6 +71,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:  # a path given that cannot be read or written (a reader or writer
+        if debug:  # that names it better raises a HetnavError before this)
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        sys.stderr.write(f"hetnav: error: {UsageError(where + (exc.strerror or str(exc)))}\n")
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -12,11 +12,12 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, get_args, get_origin, get_type_hints
 
 import numpy as np
 
 from hetnav.errors import ConfigError
+from hetnav.faults import FaultConfig
 from hetnav.geometry import R_BODY_OPTICAL, make_transform
 from hetnav.types import CameraIntrinsics
 
@@ -324,9 +325,9 @@ def _int_tuple(obj: Any, name: str, n: int) -> None:
     if (
         not isinstance(v, list | tuple)
         or len(v) != n
-        or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in v)
+        or not all(isinstance(x, int) and not isinstance(x, bool) and 0 < x <= 4096 for x in v)
     ):
-        raise ValueError(f"{name}: must be {n} positive integers, got {v!r}")
+        raise ValueError(f"{name}: must be {n} integers in 1..4096, got {v!r}")
     object.__setattr__(obj, name, tuple(int(x) for x in v))
 
 
@@ -362,7 +363,8 @@ class SegDataConfig:
         if self.input_width > self.render_width or self.input_height > self.render_height:
             raise ValueError(
                 f"input_width/input_height: the input {self.input_width}x{self.input_height} "
-                f"must fit in the render {self.render_width}x{self.render_height}"
+                f"must fit in the render (render_width x render_height) "
+                f"{self.render_width}x{self.render_height}"
             )
         if self.input_width % 32 or self.input_height % 32:
             raise ValueError(
@@ -401,10 +403,10 @@ class SegModelConfig:
         object.__setattr__(self, "classes", tuple(c))
         for f in ("stem", "widths", "depths"):
             _int_tuple(self, f, 3)
-        if self.head < 1:
-            raise ValueError(f"head: must be >= 1, got {self.head}")
-        if self.refine < 0:
-            raise ValueError(f"refine: must be >= 0, got {self.refine}")
+        if not 1 <= self.head <= 4096:
+            raise ValueError(f"head: must be in 1..4096, got {self.head}")
+        if not 0 <= self.refine <= 4096:
+            raise ValueError(f"refine: must be in 0..4096, got {self.refine}")
 
     @classmethod
     def teacher(cls) -> SegModelConfig:
@@ -530,7 +532,8 @@ class DepthDataConfig:
         if self.render_width % self.input_width or self.render_height % self.input_height:
             raise ValueError(
                 f"input_width/input_height: {self.input_width}x{self.input_height} must divide "
-                f"the render size {self.render_width}x{self.render_height}"
+                f"the render size (render_width x render_height) "
+                f"{self.render_width}x{self.render_height}"
             )
         if (
             self.render_width // self.input_width != self.render_height // self.input_height
@@ -539,7 +542,8 @@ class DepthDataConfig:
         ):
             raise ValueError(
                 "input_width/input_height: must be multiples of 32 and one integer factor "
-                f"below the render size, got {self.input_width}x{self.input_height}"
+                "below the render size (render_width x render_height), got "
+                f"{self.input_width}x{self.input_height}"
             )
         _positive("baseline_m", self.baseline_m)
         if self.max_added_obstacles < 0:
@@ -638,25 +642,43 @@ def from_mapping(cls: type, data: Any, source: str, prefix: str = "") -> Any:
         if dataclasses.is_dataclass(hint):
             kwargs[key] = from_mapping(hint, value, source, f"{prefix}{key}.")
             continue
-        if hint is bool:
-            ok = isinstance(value, bool)
-        elif hint is int:
-            ok = isinstance(value, int) and not isinstance(value, bool)
-        elif hint is float:
-            ok = isinstance(value, _NUMERIC) and not isinstance(value, bool)
-            value = float(value) if ok else value
-        else:
-            ok = True
-        if not ok:
-            raise ConfigError(
-                f"{source}: {prefix}{key}: must be {hint.__name__}, "
-                f"got {type(value).__name__} {value!r}"
-            )
-        kwargs[key] = value
+        try:
+            kwargs[key] = _typed(hint, value)
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {prefix}{key}: {exc}") from None
     try:
         return cls(**kwargs)
     except ValueError as exc:
         raise ConfigError(f"{source}: {prefix}{exc}") from None
+
+
+def _typed(hint: Any, value: Any) -> Any:
+    """``value`` checked against a field's type (a TOML array becomes a tuple); a mismatch
+    raises ValueError saying what was expected, a non-finite float included."""
+    if get_origin(hint) is tuple:
+        args = get_args(hint)
+        variadic = len(args) == 2 and args[1] is Ellipsis
+        if not isinstance(value, list | tuple) or (not variadic and len(value) != len(args)):
+            what = "a list" if variadic else f"a list of {len(args)}"
+            raise ValueError(f"must be {what} of {args[0].__name__}, got {value!r}")
+        items = (args[0],) * len(value) if variadic else args
+        return tuple(_typed(h, v) for h, v in zip(items, value, strict=True))
+    if hint is bool:
+        ok = isinstance(value, bool)
+    elif hint is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif hint is float:
+        ok = isinstance(value, _NUMERIC) and not isinstance(value, bool)
+        if ok and not math.isfinite(value):
+            raise ValueError(f"must be a finite number, got {value}")
+        value = float(value) if ok else value
+    elif hint is str:
+        ok = isinstance(value, str)
+    else:
+        ok = True
+    if not ok:
+        raise ValueError(f"must be {hint.__name__}, got {type(value).__name__} {value!r}")
+    return value
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -671,8 +693,12 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: is a folder, not a TOML file") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: invalid TOML: nested too deeply") from None
 
 
 def load_toml(path: str | Path, cls: type = SimConfig) -> Any:
@@ -938,8 +964,16 @@ class EpisodeConfig:
     recoveries: int = 2  # then clears the obstacle layer and looks again, this many times
     global_settle_s: float = 30.0  # amcl_global: turn in place at most this long to converge
     max_replans: int = 200
+    # faults injected into the loop (hetnav.faults; a mapping of its fields is accepted too):
+    # all off by default, and then the episode is what it was before faults existed
+    faults: FaultConfig = field(default_factory=FaultConfig)
 
     def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "faults", FaultConfig.coerce(self.faults))
+        except (TypeError, ValueError) as exc:
+            msg = str(exc)
+            raise ValueError(msg if msg.startswith("faults") else f"faults.{msg}") from None
         for name, value, choices in (
             ("sensors", self.sensors, SENSOR_CONFIGS),
             ("map", self.map, MAP_SOURCES),
@@ -959,11 +993,11 @@ class EpisodeConfig:
             known = ", ".join(_OBSTACLE_KINDS)
             raise ValueError(f"kinds: each must be one of {known}, got {kinds}")
         object.__setattr__(self, "kinds", kinds)
-        if self.obstacle_height_m < 0 or self.obstacle_height_m > 3.0:
+        if not 0.0 <= self.obstacle_height_m <= 3.0:  # NaN fails too
             raise ValueError(
                 f"obstacle_height_m: must be in [0, 3] (0: drawn), got {self.obstacle_height_m}"
             )
-        if self.obstacle_z_min_m > 3.0:
+        if not (math.isfinite(self.obstacle_z_min_m) and self.obstacle_z_min_m <= 3.0):
             raise ValueError(
                 f"obstacle_z_min_m: must be <= 3 (< 0: drawn), got {self.obstacle_z_min_m}"
             )

@@ -30,8 +30,11 @@ outcome             when
 success             the true pose reached the goal, no collision
 collision           the body touched geometry
 timeout             the time limit passed
-localization_lost   AMCL flagged the belief lost for ``lost_updates`` updates, or the
-                    robot stopped at a believed goal that is not the true one
+localization_lost   AMCL flagged the belief lost for ``lost_updates`` updates, or the scan
+                    did not match the map at the estimated pose for ``lost_updates`` scans
+                    in a row (:data:`MATCH_MIN_SHARE`: a kidnapping, which tracking AMCL
+                    does not notice), or the robot stopped at a believed goal that is not
+                    the true one
 no_path             no plan could be found (at the start, or for ``no_path_patience_s``
                     after each of ``recoveries`` clearings of the obstacle layer)
 =================== ===================================================================
@@ -43,6 +46,11 @@ than :data:`LOCALIZATION_FAULT_M` at the time, or by more than the room the path
 left, or lost), ``planning`` (no path, or the path in force ran through the true geometry),
 ``control`` (the path was clear and the estimate good, but the body touched geometry while
 following it), ``timeout``.
+
+``EpisodeConfig.faults`` injects faults into the loop (:mod:`hetnav.faults`: missing camera
+frames, NaN or dropped LiDAR beams, odometry slip, a kidnapping, empty segmentation, an
+obstacle that moves after its detection); the log's ``faults`` counts what they did. With
+every fault off (the default) nothing is drawn and the log has no ``faults`` key.
 """
 
 from __future__ import annotations
@@ -59,15 +67,8 @@ import numpy as np
 
 from hetnav.config import EpisodeConfig, FusionConfig, PlannerConfig, SimConfig
 from hetnav.errors import PlanningError
-from hetnav.metrics import (
-    barn_score,
-    clearance_stats,
-    obstacle_localization_error,
-    path_length_m,
-    perception_gap,
-    pose_errors,
-    spl,
-)
+from hetnav.faults import MOVE_ROBOT_CLEARANCE_M, PLACE_CLEARANCE_M, FaultInjector
+from hetnav.metrics import episode_figures, obstacle_localization_error
 from hetnav.types import OccupancyGrid, Pose2D
 from hetnav.worldgen.spec import Obstacle, WorldSpec
 
@@ -105,6 +106,13 @@ CARVE_MARGIN_M = 0.10
 GLOBAL_MIN_UPDATES = 10
 #: AMCL's particle cap when tracking from the known start
 TRACKING_MAX_PARTICLES = 2000
+#: a scan matches the map at the estimated pose when at least MATCH_MIN_SHARE of its returns
+#: lie within MATCH_TOLERANCE_M (plus STATIC_TOLERANCE_PER_M per metre of range) of a mapped
+#: wall; a scan of fewer than MATCH_MIN_RETURNS returns says nothing. Tracking AMCL (no random
+#: injection) stays confident after a kidnapping, so this is what notices it
+MATCH_MIN_SHARE = 0.6
+MATCH_TOLERANCE_M = 0.3
+MATCH_MIN_RETURNS = 20
 #: log version, bumped when fields change meaning
 LOG_VERSION = 1
 
@@ -122,7 +130,8 @@ class EpisodeLog:
     whether it reaches into the body band, detection time and distance, localization error),
     ``tracks`` (the final beliefs against the ground truth), ``map_grid`` (the initial map,
     trinary, zlib-compressed and base64-encoded: :func:`decode_map`), ``roadmap`` (its edges'
-    polylines), ``timings_ms`` (per stage: total and per call), ``stand_ins`` and ``notes``.
+    polylines), ``timings_ms`` (per stage: total and per call), ``stand_ins`` and ``notes``,
+    and with faults injected, ``faults`` (:meth:`hetnav.faults.FaultInjector.record`).
     """
 
     world: str
@@ -155,6 +164,8 @@ class EpisodeLog:
     map: dict[str, Any] = field(default_factory=dict)
     stand_ins: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    # what the injected faults did (hetnav.faults.FaultInjector.record); absent without faults
+    faults: dict[str, Any] = field(default_factory=dict)
     start: list[float] = field(default_factory=list)
     goal: list[float] = field(default_factory=list)
     obstacles: list[dict[str, Any]] = field(default_factory=list)
@@ -173,6 +184,8 @@ class EpisodeLog:
 
     def to_dict(self, *, timings: bool = True) -> dict[str, Any]:
         d = asdict(self)
+        if not d["faults"]:
+            del d["faults"]  # an episode without faults logs what it did before faults existed
         if not timings:
             for k in self.TIMING_KEYS:
                 d.pop(k, None)
@@ -196,12 +209,9 @@ class EpisodeLog:
 
     def save(self, path: str | Path) -> Path:
         """Write the log as JSON atomically."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(f".{p.name}.tmp")
-        tmp.write_text(json.dumps(self.to_dict(), allow_nan=True) + "\n", encoding="utf-8")
-        tmp.replace(p)
-        return p
+        from hetnav.fileio import atomic_write
+
+        return atomic_write(path, json.dumps(self.to_dict(), allow_nan=True) + "\n")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> EpisodeLog:
@@ -302,6 +312,9 @@ class _Perception:
     def reset(self) -> None:
         """Forget every belief (a recovery)."""
 
+    def moved(self, k: int) -> None:
+        """New obstacle ``k`` was moved (a fault: :mod:`hetnav.faults`)."""
+
 
 class _TrackerPerception(_Perception):
     """``lidar``, ``camera`` or ``fusion``: the heterogeneous tracker fed by the sensors the
@@ -314,6 +327,7 @@ class _TrackerPerception(_Perception):
         grid: OccupancyGrid,
         rng: np.random.Generator,
         models: dict[str, Any],
+        faults: FaultInjector | None = None,
     ) -> None:
         from hetnav.fusion.fuser import HeterogeneousFusion
         from hetnav.fusion.measurements import StaticMapFilter
@@ -332,6 +346,7 @@ class _TrackerPerception(_Perception):
         self.use_lidar = cfg.sensors in ("lidar", "fusion")
         self.use_camera = cfg.sensors in ("camera", "fusion")
         self.rng = rng
+        self.faults = faults
         stand_ins = []
         sigma = lambda r: 0.02  # noqa: E731 - ground-truth depth: the gridding's size
         self.seg = self.depth = self.noise = None
@@ -368,14 +383,16 @@ class _TrackerPerception(_Perception):
     def reset(self) -> None:
         self.tracker = self._make_tracker()
 
-    def _objects(self, est: Pose2D, frame, timer: _Timer) -> list:
+    def _objects(self, t: float, est: Pose2D, frame, timer: _Timer) -> list:
         from hetnav.fusion.measurements import camera_objects
         from hetnav.geometry import pose2d_to_transform
         from hetnav.perception.segmentation import obstacle_instances
 
         rgb = frame.rgb
         t0 = time.perf_counter()
-        if self.seg is not None:
+        if self.faults is not None and self.faults.seg_empty(t):
+            inst = np.full(rgb.shape[:2], -1, dtype=np.int32)  # a fault: no obstacle pixel
+        elif self.seg is not None:
             seg = self.seg(rgb)
             inst = np.full(rgb.shape[:2], -1, dtype=np.int32)
             for k, o in enumerate(obstacle_instances(seg.labels)):
@@ -405,7 +422,7 @@ class _TrackerPerception(_Perception):
         frame = info["camera_gt"] if self.use_camera else None
         if scan is None and frame is None:
             return None
-        objects = self._objects(est, frame, timer) if frame is not None else None
+        objects = self._objects(t, est, frame, timer) if frame is not None else None
         t0 = time.perf_counter()
         out = self.tracker.update(t, est, scan, objects)
         timer.add("fusion", time.perf_counter() - t0)
@@ -440,6 +457,9 @@ class _OraclePerception(_Perception):
 
     def reset(self) -> None:
         self.seen = set()
+
+    def moved(self, k: int) -> None:
+        self.seen.discard(k)  # stamped again where it is now, once within range
 
     def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
         pose: Pose2D = info["pose"]
@@ -500,24 +520,31 @@ class _Truth:
 def _truths(
     spec: WorldSpec, new: tuple[Obstacle, ...], body: tuple[float, float], res: float
 ) -> list[_Truth]:
+    return [_truth(len(spec.obstacles) + k, o, body, res) for k, o in enumerate(new)]
+
+
+def _truth(idx: int, o: Obstacle, body: tuple[float, float], res: float) -> _Truth:
+    """New obstacle ``o``, world obstacle index ``idx``, against the body band ``body``."""
     from hetnav.worldgen.obstacles import obstacle_primitives
     from hetnav.worldgen.placement import in_band
 
-    out = []
-    for k, o in enumerate(new):
-        idx = len(spec.obstacles) + k
-        prims = obstacle_primitives(o, idx)
-        inside = in_band(o, body)
-        shape = prims.band(*body) if inside else prims.band(-1e3, 1e3)
-        b = shape.bounds()
-        x0, y0 = float(b[:, 0].min()) - res, float(b[:, 1].min()) - res
-        w = int(math.ceil((float(b[:, 2].max()) - x0) / res)) + 2
-        h = int(math.ceil((float(b[:, 3].max()) - y0) / res)) + 2
-        iy, ix = np.nonzero(shape.rasterize(x0, y0, res, w, h))
-        pts = np.stack([x0 + (ix + 0.5) * res, y0 + (iy + 0.5) * res], axis=-1).reshape(-1, 2)
-        box = (b[:, :2].min(axis=0), b[:, 2:].max(axis=0))
-        out.append(_Truth(idx, o, inside, shape, pts, pts if inside else np.zeros((0, 2)), box))
-    return out
+    prims = obstacle_primitives(o, idx)
+    inside = in_band(o, body)
+    shape = prims.band(*body) if inside else prims.band(-1e3, 1e3)
+    pts = _raster(shape, res)
+    b = shape.bounds()
+    box = (b[:, :2].min(axis=0), b[:, 2:].max(axis=0))
+    return _Truth(idx, o, inside, shape, pts, pts if inside else np.zeros((0, 2)), box)
+
+
+def _raster(shape: Any, res: float) -> np.ndarray:
+    """Centres ``(N, 2)`` of the cells of size ``res`` that ``shape`` (Shapes2D) covers."""
+    b = shape.bounds()
+    x0, y0 = float(b[:, 0].min()) - res, float(b[:, 1].min()) - res
+    w = int(math.ceil((float(b[:, 2].max()) - x0) / res)) + 2
+    h = int(math.ceil((float(b[:, 3].max()) - y0) / res)) + 2
+    iy, ix = np.nonzero(shape.rasterize(x0, y0, res, w, h))
+    return np.stack([x0 + (ix + 0.5) * res, y0 + (iy + 0.5) * res], axis=-1).reshape(-1, 2)
 
 
 # -- localization -------------------------------------------------------------------------------
@@ -531,6 +558,10 @@ class _Localizer:
         self.start = start
         self.amcl = None
         self.lost_run = 0
+        self.mismatch_run = 0  # consecutive scans that did not match the map at the estimate
+        self.match_share = math.nan  # of the last scan checked
+        self.static = None
+        self._T_base_lidar = sim.lidar.T_base_lidar
         if mode in ("amcl", "amcl_global"):
             from hetnav.localization.amcl import Amcl
             from hetnav.localization.evaluate import SIM_AMCL_CONFIG
@@ -561,9 +592,15 @@ class _Localizer:
                 self.amcl.initialize(start)
             else:
                 self.amcl.initialize_global()
+            if grid.occupied().any():
+                from hetnav.fusion.measurements import StaticMapFilter
 
-    def update(self, obs: dict) -> Pose2D:
-        """The estimated pose at this step (``lost_run`` counts the updates flagged lost)."""
+                self.static = StaticMapFilter(grid, MATCH_TOLERANCE_M, STATIC_TOLERANCE_PER_M)
+
+    def update(self, obs: dict, *, check: bool = True) -> Pose2D:
+        """The estimated pose at this step (``lost_run`` counts the updates flagged lost;
+        with ``check``, ``mismatch_run`` the scans in a row that did not match the map at the
+        estimate, :data:`MATCH_MIN_SHARE`)."""
         odom: Pose2D = obs["odom"].pose
         if self.amcl is None:
             c, s = math.cos(self.start.theta), math.sin(self.start.theta)
@@ -574,7 +611,20 @@ class _Localizer:
             )
         if obs["scan"] is not None and self.amcl.update(odom, obs["scan"]):
             self.lost_run = self.lost_run + 1 if self.amcl.estimate().lost else 0
-        return self.amcl.pose_at(odom)
+        est = self.amcl.pose_at(odom)
+        if check and obs["scan"] is not None and self.static is not None:
+            self._check(obs["scan"], est)
+        return est
+
+    def _check(self, scan, est: Pose2D) -> None:
+        from hetnav.fusion.measurements import scan_points
+
+        beams, pts = scan_points(scan, est, self._T_base_lidar, None)
+        if len(beams) < MATCH_MIN_RETURNS:
+            return
+        r = scan.ranges[beams].astype(np.float64)
+        self.match_share = float(np.mean(self.static.explained(pts, r)))
+        self.mismatch_run = self.mismatch_run + 1 if self.match_share < MATCH_MIN_SHARE else 0
 
     def converged(self) -> bool:
         """Whether a global belief has settled: at least :data:`GLOBAL_MIN_UPDATES` filter
@@ -654,6 +704,8 @@ def run_episode(
     timer = _Timer()
     log = EpisodeLog(world=spec.name, seed=int(seed), config=cfg.sensors)
     log.settings = asdict(cfg)
+    if not cfg.faults.active:
+        del log.settings["faults"]  # the settings an episode logged before faults existed
     log.start = spec.start.as_array().tolist()
     log.goal = [spec.goal.x, spec.goal.y]
 
@@ -737,6 +789,9 @@ def run_episode(
     traj: dict[str, list] = {k: [] for k in ("t", "truth", "estimate", "cmd", "clearance_m")}
     with NavEnv(spec, simcfg, goal_tolerance_m=cfg.goal_tolerance_m) as env:
         obs, info = env.reset(seed=int(seed), options={"obstacles": list(new)})
+        faults = FaultInjector(cfg.faults, int(seed)) if cfg.faults.active else None
+        if faults is not None:
+            obs, info = faults.observe(obs, info)
         sensor0_s, sensor0_n = dict(env.sensor_time_s), dict(env.sensor_calls)
         loc = _Localizer(cfg.localization, grid, spec.start, int(seed), simcfg)
         if cfg.sensors == "oracle":
@@ -745,7 +800,7 @@ def run_episode(
             perception = _Perception()
         else:
             perception = _TrackerPerception(
-                cfg, simcfg, grid, stream(int(seed), "perception"), models
+                cfg, simcfg, grid, stream(int(seed), "perception"), models, faults
             )
         log.stand_ins.extend(perception.stand_ins)
         replanner = Replanner(costmap, escape_m=ESCAPE_M)
@@ -768,7 +823,7 @@ def run_episode(
             t = env.time
             pose: Pose2D = info["pose"]
             t0 = time.perf_counter()
-            est = loc.update(obs)
+            est = loc.update(obs, check=not settling)
             timer.add("localization", time.perf_counter() - t0)
             traj["t"].append(t)
             traj["truth"].append(pose.as_array().round(6).tolist())
@@ -777,6 +832,14 @@ def run_episode(
             if loc.lost_run >= cfg.lost_updates:
                 outcome, cause = "localization_lost", "localization"
                 detail = f"AMCL flagged lost for {loc.lost_run} updates"
+                traj["cmd"].append([0.0, 0.0])
+                break
+            if loc.mismatch_run >= cfg.lost_updates:
+                outcome, cause = "localization_lost", "localization"
+                detail = (
+                    f"the scan has not matched the map at the estimate for {loc.mismatch_run}"
+                    f" scans ({loc.match_share:.0%} of its returns near mapped walls)"
+                )
                 traj["cmd"].append([0.0, 0.0])
                 break
 
@@ -816,6 +879,8 @@ def run_episode(
                     if sum(len(c) for c in cells_all)
                     else np.zeros((0, 2))
                 )
+            if faults is not None:
+                faults.check_stale(t, stamped_xy)
             believed = _believed_clearance(costmap, stamped_xy, est) - rc.radius_m
             true_c = float(info["clearance_m"])
             if math.isfinite(believed) and math.isfinite(true_c):
@@ -878,8 +943,10 @@ def run_episode(
                                     )
                                 )
                             else:
-                                outcome, cause = "no_path", "planning"
-                                detail = f"{dec.reason}: {dec.error}"
+                                outcome = "no_path"
+                                cause, detail = _stuck_cause(
+                                    pose, est, f"{dec.reason}: {dec.error}"
+                                )
                                 if log.recoveries:
                                     detail += f" (after {log.recoveries} recoveries)"
                                 traj["cmd"].append([0.0, 0.0])
@@ -891,8 +958,10 @@ def run_episode(
                         log.replans += 1
                         log.plans.append(_plan_record(t, dec.reason, dec.planner, path.points))
                         if log.replans > cfg.max_replans:
-                            outcome, cause = "timeout", "planning"
-                            detail = f"more than {cfg.max_replans} replans"
+                            outcome = "timeout"
+                            cause, detail = _stuck_cause(
+                                pose, est, f"more than {cfg.max_replans} replans"
+                            )
                             traj["cmd"].append([0.0, 0.0])
                             break
             if not settling:
@@ -915,10 +984,15 @@ def run_episode(
                 detail = f"the goal was not reached within {timeout_s:.0f} s"
                 break
 
-            # act; the simulator judges
+            # the faults that change the world (a kidnap, a moved obstacle), then act; the
+            # simulator judges
+            if faults is not None:
+                _world_faults(faults, env, t, truths, perception, spec, body, rc.radius_m, grid)
             t0 = time.perf_counter()
             obs, _, _, _, info = env.step(cmd)
             timer.add("simulation", time.perf_counter() - t0)
+            if faults is not None:
+                obs, info = faults.observe(obs, info)
             if info["collision"]:
                 log.collisions += 1
                 log.collided_with = int(info.get("nearest_owner", -1))
@@ -956,28 +1030,109 @@ def run_episode(
     log.cause_detail = detail
     log.success = log.outcome == "success"
     log.collision = log.outcome == "collision"
-    truth_xy = np.asarray(traj["truth"], dtype=np.float64).reshape(-1, 3)
-    est_xy = np.asarray(traj["estimate"], dtype=np.float64).reshape(-1, 3)
-    log.time_s = float(traj["t"][-1]) if traj["t"] else 0.0
-    log.path_length_m = path_length_m(truth_xy[:, :2])
-    log.min_clearance_m, log.mean_clearance_m = clearance_stats(traj["clearance_m"])
-    e_xy, _ = pose_errors(est_xy, truth_xy)
-    if e_xy.size:
-        log.amcl_rmse_m = float(np.sqrt(np.mean(e_xy**2)))
-        log.amcl_max_m = float(e_xy.max())
-    log.perception_gap_m, log.perception_overestimate_m = perception_gap(gap_believed, gap_true)
-    errs = [e for tr in truths for e in tr.errors]
-    log.obstacle_error_m = float(np.mean(errs)) if errs else math.nan
+    figures = episode_figures(
+        traj,
+        success=log.success,
+        shortest_path_m=log.shortest_path_m,
+        believed_clearance_m=gap_believed,
+        true_clearance_m=gap_true,
+        obstacle_errors_m=[e for tr in truths for e in tr.errors],
+    )
+    for name, value in figures.items():
+        setattr(log, name, value)
     log.detected = sum(tr.detected_t is not None for tr in truths)
-    ok_len = math.isfinite(log.shortest_path_m) and log.shortest_path_m > 0
-    log.spl = spl(log.success, log.shortest_path_m, log.path_length_m) if ok_len else 0.0
-    log.barn_score = barn_score(log.success, log.shortest_path_m, log.time_s) if ok_len else 0.0
     log.obstacles = [tr.to_dict() for tr in truths]
     log.tracks = [_track_record(b, truths) for b in beliefs]
     log.trajectory = traj
+    if faults is not None:
+        log.faults = faults.record()
     log.timings_ms = timer.table()
     log.wall_s = time.perf_counter() - wall0
     return log
+
+
+def _world_faults(
+    faults: FaultInjector,
+    env: Any,
+    t: float,
+    truths: list[_Truth],
+    perception: _Perception,
+    spec: WorldSpec,
+    body: tuple[float, float],
+    radius_m: float,
+    grid: OccupancyGrid,
+) -> None:
+    """Apply the faults that change the simulated world before this step: teleport the
+    robot (a kidnap), move the first detected new obstacle (:mod:`hetnav.faults`)."""
+    to = faults.kidnap(
+        t,
+        env.pose,
+        lambda p: (
+            spec.extent.contains(p.x, p.y, radius_m) and env.body.clearance(p) >= PLACE_CLEARANCE_M
+        ),
+    )
+    if to is not None:
+        env.teleport(to)
+    seen = [tr for tr in truths if tr.detected_t is not None]
+    if not seen:
+        return
+    first = min(seen, key=lambda tr: (tr.detected_t, tr.index))
+    if not faults.move_due(t, first.detected_t):
+        return
+    from hetnav.worldgen.obstacles import obstacle_primitives, world_primitives
+
+    k = truths.index(first)
+    o = first.obstacle
+    others = world_primitives(
+        spec.walls, tuple(ob for i, ob in enumerate(env.obstacles) if i != first.index)
+    ).band(-1e3, 1e3)
+    pose = env.pose
+    robot_goal = np.array([[pose.x, pose.y], [spec.goal.x, spec.goal.y]])
+    event: dict[str, Any] = {
+        "t": round(t, 6),
+        "index": first.index,
+        "from": [o.x, o.y],
+        "detected_t": first.detected_t,
+        "detected_by": first.detected_by,
+        "detected_distance_m": first.detected_distance_m,
+    }
+    ext = spec.extent
+    for x, y in faults.move_candidates(pose, o.x, o.y):
+        moved = replace(o, x=round(x, 6), y=round(y, 6))
+        whole = obstacle_primitives(moved, first.index).band(-1e3, 1e3)
+        pts = _raster(whole, grid.resolution)
+        inside = bool(
+            np.all((pts[:, 0] > ext.x_min) & (pts[:, 0] < ext.x_max))
+            and np.all((pts[:, 1] > ext.y_min) & (pts[:, 1] < ext.y_max))
+        )
+        if not inside or (
+            len(others) and float(others.signed_distance(pts).min()) < PLACE_CLEARANCE_M
+        ):
+            continue  # in a wall or another obstacle
+        if float(whole.signed_distance(robot_goal).min()) < radius_m + MOVE_ROBOT_CLEARANCE_M:
+            continue  # onto the robot or the goal
+        from hetnav.worldgen.placement import ground_truth_path
+
+        env.move_obstacle(first.index, moved.x, moved.y, moved.yaw)
+        truths[k] = _truth(first.index, moved, body, grid.resolution)  # detected anew
+        perception.moved(k)
+        gt = ground_truth_path(
+            spec, env.obstacles[len(spec.obstacles) :], radius_m, body, start=pose
+        )
+        # the old footprint's cells, less those the obstacle still covers where it is now
+        old = first.footprint_points if len(first.footprint_points) else first.points
+        keep = truths[k].shape.signed_distance(old) > grid.resolution if len(old) else []
+        faults.moved(
+            {
+                **event,
+                "to": [moved.x, moved.y],
+                "path_after_m": round(gt.length_m, 6) if gt is not None else None,
+            },
+            stale=old[keep] if len(old) else old,
+            cell_m=grid.resolution,
+        )
+        return
+    faults.moved({**event, "skipped": "no free place to move it to"})
 
 
 def _cell_set(grid: OccupancyGrid, xy: np.ndarray) -> set[int]:
@@ -1075,6 +1230,16 @@ def _track_record(b: _Belief, truths: list[_Truth]) -> dict[str, Any]:
         "obstacle": match,
         "distance_to_obstacle_m": err,
     }
+
+
+def _stuck_cause(pose: Pose2D, est: Pose2D, detail: str) -> tuple[str, str]:
+    """The cause of a run that found no way on: ``planning``, or ``localization`` when the
+    estimate was off by more than :data:`LOCALIZATION_FAULT_M` (the beliefs it planned in
+    were then placed wrongly: a kidnapping in a featureless corridor)."""
+    e = math.hypot(pose.x - est.x, pose.y - est.y)
+    if e > LOCALIZATION_FAULT_M:
+        return "localization", f"{detail}; the estimate was {e:.2f} m off"
+    return "planning", detail
 
 
 def _collision_cause(truths, info, est, path, costmap, spec, radius_m, env) -> tuple[str, str]:

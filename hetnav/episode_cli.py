@@ -14,6 +14,7 @@ from hetnav.config import (
     EpisodeConfig,
 )
 from hetnav.errors import UsageError
+from hetnav.faults import parse_fault_items
 
 __all__ = ["add_episode_arguments", "episode_config", "parse_size", "register"]
 
@@ -49,6 +50,13 @@ def add_episode_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--obstacles", type=int, default=2, metavar="N", help="new obstacles (2)")
     p.add_argument("--cache", metavar="DIR", help="SLAM map cache (default ~/.cache/hetnav)")
+    p.add_argument(
+        "--fault",
+        action="append",
+        metavar="NAME=VALUE",
+        help="inject a fault (repeatable), e.g. camera_drop_p=0.2, lidar_nan_p=0.1, "
+        "kidnap_at_s=10 with kidnap_dx_m=2: the fields of hetnav.faults.FaultConfig",
+    )
 
 
 def episode_config(args: argparse.Namespace, sensors: str, camera: str) -> EpisodeConfig:
@@ -64,6 +72,7 @@ def episode_config(args: argparse.Namespace, sensors: str, camera: str) -> Episo
         camera_width=w,
         camera_height=h,
         new_obstacles=args.obstacles,
+        faults=parse_fault_items(getattr(args, "fault", None)),
     )
 
 

@@ -30,8 +30,10 @@ class HetnavError(Exception):
     """Base class. ``str(err)`` is a single line suitable for a user."""
 
     def __init__(self, message: str) -> None:
-        # a one-line message is the contract: fold any newline a caller slipped in
-        super().__init__(" ".join(str(message).split()))
+        # a one-line message is the contract: fold any line break a caller slipped in, and
+        # only those (a file name with two spaces must still read as itself)
+        parts = (line.strip() for line in str(message).splitlines())
+        super().__init__(" ".join(p for p in parts if p))
 
 
 class UsageError(HetnavError):

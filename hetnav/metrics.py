@@ -48,11 +48,16 @@ included) and ``p`` the length of the path the robot actually drove:
 * perception gap: the mean absolute difference between the clearance the stack believed
   (its estimated pose against its costmap's lethal cells) and the true clearance, and its
   largest overestimate (believed minus true: room the stack thought it had but had not) [m].
+
+:func:`episode_figures` computes an episode's figures from what it recorded. The ground-truth
+ones (:data:`GROUND_TRUTH_FIGURES`) read only the true poses, times and clearances; the
+others (:data:`BELIEF_FIGURES`) compare a belief with the truth.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -61,8 +66,11 @@ from hetnav.types import wrap_angle
 __all__ = [
     "BARN_REFERENCE_SPEED_MPS",
     "WILSON_Z95",
+    "BELIEF_FIGURES",
+    "GROUND_TRUTH_FIGURES",
     "barn_score",
     "clearance_stats",
+    "episode_figures",
     "obstacle_localization_error",
     "path_length_m",
     "perception_gap",
@@ -173,3 +181,63 @@ def perception_gap(believed_m: np.ndarray, true_m: np.ndarray) -> tuple[float, f
 def obstacle_localization_error(believed_m: float, true_m: float) -> float:
     """``|believed - true|`` distance to an obstacle [m] (module docstring)."""
     return abs(float(believed_m) - float(true_m))
+
+
+#: figures judged against the ground truth alone (they never read a belief)
+GROUND_TRUTH_FIGURES = (
+    "time_s",
+    "path_length_m",
+    "min_clearance_m",
+    "mean_clearance_m",
+    "spl",
+    "barn_score",
+)
+#: figures that compare what the stack believed with the truth
+BELIEF_FIGURES = (
+    "amcl_rmse_m",
+    "amcl_max_m",
+    "perception_gap_m",
+    "perception_overestimate_m",
+    "obstacle_error_m",
+)
+
+
+def episode_figures(
+    trajectory: Mapping[str, Sequence],
+    *,
+    success: bool,
+    shortest_path_m: float,
+    believed_clearance_m: Sequence[float] = (),
+    true_clearance_m: Sequence[float] = (),
+    obstacle_errors_m: Sequence[float] = (),
+) -> dict[str, float]:
+    """An episode's figures (:class:`hetnav.episode.EpisodeLog` fields) from its record.
+
+    trajectory : per step ``t`` [s], ``truth`` and ``estimate`` poses ``[x, y, theta]`` and
+        the true ``clearance_m`` [m] (the log's ``trajectory``)
+    success : the true outcome; shortest_path_m : the ground-truth shortest path [m] (SPL
+        and BARN are 0 unless it is finite and positive)
+    believed_clearance_m, true_clearance_m : per step, the clearance the stack believed and
+        the true one, for the perception gap
+    obstacle_errors_m : every obstacle localization error sample [m]
+
+    Returns the figures of :data:`GROUND_TRUTH_FIGURES` and :data:`BELIEF_FIGURES`; the
+    first read only ``t``, ``truth``, ``clearance_m``, ``success`` and ``shortest_path_m``.
+    """
+    t = trajectory["t"]
+    truth = np.asarray(trajectory["truth"], dtype=np.float64).reshape(-1, 3)
+    est = np.asarray(trajectory["estimate"], dtype=np.float64).reshape(-1, 3)
+    out: dict[str, float] = {"time_s": float(t[-1]) if len(t) else 0.0}
+    out["path_length_m"] = path_length_m(truth[:, :2])
+    out["min_clearance_m"], out["mean_clearance_m"] = clearance_stats(trajectory["clearance_m"])
+    ok_len = math.isfinite(shortest_path_m) and shortest_path_m > 0
+    out["spl"] = spl(success, shortest_path_m, out["path_length_m"]) if ok_len else 0.0
+    out["barn_score"] = barn_score(success, shortest_path_m, out["time_s"]) if ok_len else 0.0
+    e_xy, _ = pose_errors(est, truth)
+    out["amcl_rmse_m"] = rmse(e_xy)
+    out["amcl_max_m"] = float(e_xy.max()) if e_xy.size else math.nan
+    gap = perception_gap(believed_clearance_m, true_clearance_m)
+    out["perception_gap_m"], out["perception_overestimate_m"] = gap
+    errs = np.asarray(obstacle_errors_m, dtype=np.float64)
+    out["obstacle_error_m"] = float(errs.mean()) if errs.size else math.nan
+    return out

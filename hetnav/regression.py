@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hetnav.fileio import atomic_json
+
 __all__ = [
     "BASELINE_FILE",
     "EPISODES",
@@ -200,8 +202,5 @@ def update_baselines(
         out["episodes"][ep.name] = run_episode_figures(ep, runner)
     for rate in tqdm(RATES, desc="regression rates", disable=not progress):
         out["rates"][rate.name] = run_rate(rate, runner)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n", encoding="utf-8")
-    tmp.replace(path)
+    atomic_json(path, out)
     return out

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from hetnav.errors import UsageError
+from hetnav.fileio import atomic_write
 
 __all__ = ["BenchResult", "Row", "emit", "machine_info", "preflight", "time_ms"]
 
@@ -114,12 +115,12 @@ def emit(
     )
     if result.notes:
         text += "\n" + "\n".join(f"- {n}" for n in result.notes) + "\n"
-    _atomic_write(md, text)
+    atomic_write(md, text)
     print(text, end="")
     if json_path:
         figures = _jsonable(result.figures)
         text = json.dumps(figures, indent=1, sort_keys=True, allow_nan=False) + "\n"
-        _atomic_write(Path(json_path), text)
+        atomic_write(Path(json_path), text)
     return md
 
 
@@ -147,13 +148,3 @@ def preflight(*paths: Path) -> None:
             probe.unlink()
         except OSError as exc:
             raise UsageError(f"{folder}: output folder is not writable: {exc.strerror}") from None
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as exc:
-        raise UsageError(f"{path}: cannot write: {exc.strerror}") from None

@@ -24,6 +24,7 @@ import numpy as np
 
 from hetnav.config import CameraConfig, SimConfig, SlamConfig
 from hetnav.errors import SimulationError
+from hetnav.fileio import atomic_path
 from hetnav.types import OccupancyGrid, Pose2D
 from hetnav.worldgen.spec import WorldSpec
 
@@ -96,16 +97,13 @@ def _read(path: Path) -> OccupancyGrid | None:
 
 
 def _write(path: Path, grid: OccupancyGrid) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
             f,
             log_odds=grid.log_odds,
             resolution=np.float64(grid.resolution),
             origin=grid.origin.as_array(),
         )
-    tmp.replace(path)
 
 
 def initial_map(

@@ -29,6 +29,7 @@ import numpy as np
 
 from hetnav.errors import LogFormatError
 from hetnav.types import LaserScan
+from hetnav.values import is_finite_number, short_repr
 
 __all__ = [
     "LaserGeometry",
@@ -108,10 +109,10 @@ class ScanLog:
 
 
 def _to_ranges(values: np.ndarray, range_max_m: float) -> np.ndarray:
-    r = np.asarray(values, dtype=np.float32)
-    out = r.copy()
-    out[~(r < range_max_m)] = np.inf
-    return out
+    # compared in float64: a reading beyond float32's range is no return, not an overflow
+    r = np.asarray(values, dtype=np.float64)
+    cap = min(float(range_max_m), float(np.finfo(np.float32).max))
+    return np.where(r < cap, r, np.inf).astype(np.float32)
 
 
 def _number(token: str, path: Path, lineno: int, what: str) -> float:
@@ -236,10 +237,15 @@ def read_intel_json(path: str | Path, geometry: LaserGeometry | None = None) -> 
     """
     geo = geometry if geometry is not None else LaserGeometry()
     p = Path(path)
+    text = _read_text(p)
     try:
-        doc = json.loads(_read_text(p))
+        doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise LogFormatError(f"{p}:{exc.lineno}: invalid JSON: {exc.msg}") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise LogFormatError(f"{p}: invalid JSON: {str(exc).split(';')[0]}") from None
+    except RecursionError:
+        raise LogFormatError(f"{p}: invalid JSON: nested too deeply") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("map"), dict):
         raise LogFormatError(f'{p}: expected an object with a "map" object of scans')
     entries = []
@@ -250,22 +256,25 @@ def read_intel_json(path: str | Path, geometry: LaserGeometry | None = None) -> 
             t = float(key)
         except ValueError:
             raise LogFormatError(f"{where}: key is not a timestamp") from None
+        if not math.isfinite(t):
+            raise LogFormatError(f"{where}: key is not a finite timestamp")
         if not isinstance(rec, dict):
             raise LogFormatError(f"{where}: must be an object")
         pose = []
         for name in ("x", "y", "theta"):
             v = rec.get(name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise LogFormatError(f"{where}.{name}: must be a finite number, got {v!r}")
+            if not is_finite_number(v):
+                raise LogFormatError(
+                    f"{where}.{name}: must be a finite number, got {short_repr(v)}"
+                )
             pose.append(float(v))
         r = rec.get("range")
         if not isinstance(r, list) or not r:
             raise LogFormatError(f"{where}.range: must be a non-empty list of ranges")
-        try:
-            arr = np.array(r, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise LogFormatError(f"{where}.range: holds a non-number") from None
-        if arr.ndim != 1 or not np.isfinite(arr).all() or (arr < 0).any():
+        if not all(is_finite_number(v) for v in r):
+            raise LogFormatError(f"{where}.range: holds a non-number or a non-finite value")
+        arr = np.array(r, dtype=np.float64)
+        if (arr < 0).any():
             raise LogFormatError(f"{where}.range: ranges must be finite and >= 0")
         if n_beams is None:
             n_beams = arr.size

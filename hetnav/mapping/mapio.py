@@ -14,7 +14,6 @@ and what is wrong.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,10 @@ import numpy as np
 import yaml
 
 from hetnav.errors import MapFormatError
+from hetnav.fileio import atomic_write
+from hetnav.paths import PathEscape, resolve_inside
 from hetnav.types import OccupancyGrid, Pose2D
+from hetnav.values import is_finite_number, short_repr
 
 __all__ = ["MapMeta", "read_map", "read_pgm", "write_map", "write_pgm"]
 
@@ -78,6 +80,8 @@ def read_pgm(path: str | Path) -> np.ndarray:
             pos += 1
         if start == pos:
             raise _fail(p, "truncated or malformed PGM header")
+        if pos - start > 9:
+            raise _fail(p, f"PGM header number of {pos - start} digits is too large")
         fields.append(int(data[start:pos]))
     width, height, maxval = fields
     if width <= 0 or height <= 0:
@@ -115,11 +119,8 @@ def read_pgm(path: str | Path) -> np.ndarray:
 def write_pgm(path: str | Path, img: np.ndarray) -> None:
     """Write ``(H, W) uint8`` as binary PGM (row 0 at the top), atomically."""
     a = np.ascontiguousarray(img, dtype=np.uint8)
-    p = Path(path)
-    tmp = p.with_name(f".{p.name}.tmp")
     header = f"P5\n# written by hetnav\n{a.shape[1]} {a.shape[0]}\n255\n".encode("ascii")
-    tmp.write_bytes(header + a.tobytes())
-    tmp.replace(p)
+    atomic_write(path, header + a.tobytes())
 
 
 def _read_image(path: Path) -> np.ndarray:
@@ -127,6 +128,8 @@ def _read_image(path: Path) -> np.ndarray:
         return read_pgm(path)
     if not path.exists():
         raise _fail(path, "no such file")
+    if not path.is_file():
+        raise _fail(path, "is a folder, not an image")
     import cv2
 
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
@@ -145,8 +148,8 @@ def _number(meta: dict[str, Any], key: str, path: Path) -> float:
     if key not in meta:
         raise _fail(path, f"missing key '{key}'")
     v = meta[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise _fail(path, f"'{key}' must be a finite number, got {v!r}")
+    if not is_finite_number(v):
+        raise _fail(path, f"'{key}' must be a finite number, got {short_repr(v)}")
     return float(v)
 
 
@@ -166,6 +169,8 @@ def _read_meta(path: Path) -> MapMeta:
         where = f" at line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or "syntax error"
         raise _fail(path, f"invalid YAML{where}: {problem}") from None
+    except RecursionError:
+        raise _fail(path, "invalid YAML: nested too deeply") from None
     if not isinstance(meta, dict):
         raise _fail(path, "must be a YAML mapping with keys image, resolution, origin, ...")
     image = meta.get("image")
@@ -178,22 +183,21 @@ def _read_meta(path: Path) -> MapMeta:
     if (
         not isinstance(origin, list)
         or len(origin) != 3
-        or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-            for v in origin
-        )
+        or not all(is_finite_number(v) for v in origin)
     ):
-        raise _fail(path, f"'origin' must be a list [x, y, yaw] of finite numbers, got {origin!r}")
+        raise _fail(
+            path, f"'origin' must be a list [x, y, yaw] of finite numbers, got {short_repr(origin)}"
+        )
     negate = meta.get("negate", 0)
     if negate not in (0, 1, True, False):
-        raise _fail(path, f"'negate' must be 0 or 1, got {negate!r}")
+        raise _fail(path, f"'negate' must be 0 or 1, got {short_repr(negate)}")
     occ = _number(meta, "occupied_thresh", path)
     free = _number(meta, "free_thresh", path)
     if not 0.0 <= free < occ <= 1.0:
         raise _fail(path, f"need 0 <= free_thresh < occupied_thresh <= 1, got {free:g} and {occ:g}")
     mode = meta.get("mode", "trinary")
     if mode not in ("trinary", "scale"):
-        raise _fail(path, f"'mode' must be trinary or scale, got {mode!r}")
+        raise _fail(path, f"'mode' must be trinary or scale, got {short_repr(mode)}")
     return MapMeta(
         image=image,
         resolution=resolution,
@@ -210,13 +214,17 @@ def read_map(yaml_path: str | Path) -> tuple[OccupancyGrid, MapMeta]:
 
     Trinary: occupied cells get ``+LOG_ODDS_KNOWN``, free ``-LOG_ODDS_KNOWN``, unknown 0.
     Scale: cells between the thresholds get the log-odds of their scaled probability.
-    A relative ``image`` is taken relative to the YAML's folder (as map_server does).
+    ``image`` is taken relative to the YAML's folder (as map_server does) and must stay in
+    it: an absolute path, ``..`` out of the folder or a symlink pointing out is an error.
     """
     path = Path(yaml_path)
     meta = _read_meta(path)
     if abs(meta.origin[2]) > 1e-9:
         raise _fail(path, f"a rotated origin (yaw {meta.origin[2]:g}) is not supported")
-    img_path = path.parent / meta.image
+    try:  # like a world file's references: the image lies beside the YAML, never elsewhere
+        img_path = resolve_inside(meta.image, path.parent)
+    except PathEscape as exc:
+        raise _fail(path, f"'image' {exc}") from None
     img = _read_image(img_path)
     v = img.astype(np.float64)
     p = v / 255.0 if meta.negate else (255.0 - v) / 255.0
@@ -298,7 +306,5 @@ def write_map(
         f"occupied_thresh: {occupied_thresh!r}\n"
         f"free_thresh: {free_thresh!r}\n"
     )
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    atomic_write(path, text)
     return path

@@ -52,6 +52,7 @@ import numpy as np
 
 from hetnav.config import CameraConfig, SegDataConfig, SimConfig
 from hetnav.errors import UsageError
+from hetnav.paths import PathEscape, resolve_inside
 from hetnav.types import Label, Pose2D
 from hetnav.worldgen.obstacles import random_dimensions
 from hetnav.worldgen.spec import Lighting, Obstacle, TextureSpec, WorldSpec
@@ -618,7 +619,10 @@ def read_png(
     :class:`UsageError` names a missing, altered or unreadable file."""
     import cv2
 
-    path = Path(root) / rec["files"][key]
+    try:  # a manifest names files inside its own folder, never elsewhere
+        path = resolve_inside(rec["files"][key], root)
+    except (PathEscape, TypeError) as exc:
+        raise UsageError(f"{Path(root) / 'manifest.json'}: {rec.get('id')}: {key}: {exc}") from None
     try:
         data = path.read_bytes()
     except OSError as exc:

@@ -135,6 +135,7 @@ class DepthModel:
         from hetnav.perception.model_io import load_state
         from hetnav.perception.nets import MonodepthNet, fuse_batchnorm
 
+        _check_meta(checkpoint, source)
         try:
             cfg = DepthModelConfig(**checkpoint["model_config"])
             cam = checkpoint["camera"]
@@ -246,6 +247,40 @@ class DepthModel:
             bins = [b for b in self.error_bins if b.get("n", 0) > 0]
             self._noise = DepthNoiseModel.from_error_bins(bins) if bins else DepthNoiseModel()
         return self._noise.sigma_m(range_m)
+
+
+def _check_meta(blob: dict[str, Any], source: str) -> None:
+    """What :class:`DepthModel` reads besides the weights: the camera, the calibration and the
+    error curve; :class:`ModelError` names a bad entry."""
+    from hetnav.perception.model_io import _numbers, check_input_meta
+
+    check_input_meta(blob, source)
+    cam = blob.get("camera")
+    if not isinstance(cam, dict) or not _numbers(
+        [cam.get("baseline_m"), cam.get("focal_px_input")], 2, positive=True
+    ):
+        raise ModelError(f"{source}: camera: needs baseline_m and focal_px_input > 0")
+    cal = blob.get("calibration") or {}
+    if not isinstance(cal, dict):
+        raise ModelError(f"{source}: calibration: must be an object")
+    if cal and not (
+        _numbers([cal.get(k) for k in ("b1", "b2", "b3", "b4", "d_min", "d_max")], 6)
+        and cal["d_min"] <= cal["d_max"]
+    ):
+        raise ModelError(f"{source}: calibration: needs finite b1..b4 and d_min <= d_max")
+    if cal.get("conversion", "geometric") not in ("geometric", "eq4"):
+        raise ModelError(f"{source}: calibration.conversion: must be geometric or eq4")
+    bins = blob.get("val_error_bins") or []
+    for k, b in enumerate(bins if isinstance(bins, list) else [None]):
+        n = b.get("n", 0) if isinstance(b, dict) else None
+        if not _numbers([n], 1) or (
+            n > 0
+            and not (
+                _numbers([b.get("lo_m"), b.get("hi_m"), b.get("mae_m")], 3)
+                and 0 <= b["lo_m"] < b["hi_m"]
+            )
+        ):
+            raise ModelError(f"{source}: val_error_bins[{k}]: needs n, 0 <= lo_m < hi_m, mae_m")
 
 
 def _check_batch(rgb: np.ndarray) -> np.ndarray:

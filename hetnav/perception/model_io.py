@@ -28,8 +28,10 @@ from torch import nn
 
 from hetnav.config import SegModelConfig
 from hetnav.errors import ModelError
+from hetnav.fileio import atomic_path
 from hetnav.perception.nets.fasterseg import FasterSegNet
 from hetnav.types import Label
+from hetnav.values import is_finite_number
 
 __all__ = [
     "FORMAT",
@@ -112,10 +114,8 @@ def save_blob(path: str | Path, blob: dict[str, Any]) -> str:
     """``torch.save`` a weights file's contents (plain containers and tensors) to ``path``
     atomically; returns the file's SHA-256."""
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp")
-    torch.save(blob, tmp)
-    tmp.replace(p)
+    with atomic_path(p) as tmp:
+        torch.save(blob, tmp)
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
 
@@ -140,6 +140,53 @@ def load_blob(
         if key not in blob:
             raise ModelError(f"{p}: weights file lacks {key!r}")
     return blob
+
+
+def _numbers(v: Any, n: int, *, positive: bool = False) -> bool:
+    """``v`` is a list (or tuple) of ``n`` finite numbers (each > 0 with ``positive``)."""
+    if not isinstance(v, list | tuple) or len(v) != n:
+        return False
+    return all(is_finite_number(x) and (not positive or x > 0) for x in v)
+
+
+def check_input_meta(blob: dict[str, Any], source: str) -> None:
+    """The entries both wrappers read before the net: ``input_size`` ``[w, h]`` and
+    ``normalisation`` ``{"mean", "std"}``; :class:`ModelError` names a bad one."""
+    size = blob.get("input_size")
+    if not (
+        isinstance(size, list | tuple)
+        and len(size) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) and 8 <= v <= 8192 for v in size)
+    ):
+        raise ModelError(f"{source}: input_size: must be [width, height] in 8..8192, got {size!r}")
+    norm = blob.get("normalisation")
+    if not (
+        isinstance(norm, dict)
+        and _numbers(norm.get("mean"), 3)
+        and _numbers(norm.get("std"), 3, positive=True)
+    ):
+        raise ModelError(
+            f"{source}: normalisation: must be {{mean: 3 numbers, std: 3 numbers > 0}}"
+        )
+
+
+def check_seg_meta(blob: dict[str, Any], source: str) -> None:
+    """What :class:`~hetnav.perception.segmentation.Segmenter` reads besides the weights."""
+    check_input_meta(blob, source)
+    mc = blob.get("model_config")
+    classes = mc.get("classes") if isinstance(mc, dict) else None
+    if not isinstance(classes, list | tuple) or not all(isinstance(c, str) for c in classes):
+        raise ModelError(f"{source}: model_config.classes: must be a list of class names")
+    values = blob.get("label_values", list(range(len(classes))))
+    known = {int(x) for x in Label}
+    if (
+        not isinstance(values, list | tuple)
+        or len(values) != len(classes)
+        or not all(isinstance(v, int) and not isinstance(v, bool) and v in known for v in values)
+    ):
+        raise ModelError(
+            f"{source}: label_values: must be one label value per class, got {values!r}"[:200]
+        )
 
 
 def save_checkpoint(path: str | Path, model: nn.Module, cfg: SegModelConfig, **meta: Any) -> str:

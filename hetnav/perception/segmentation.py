@@ -48,9 +48,10 @@ class Segmenter:
     def __init__(self, checkpoint: dict[str, Any], source: str = "weights", *, fuse: bool = True):
         import torch
 
-        from hetnav.perception.model_io import model_from_checkpoint
+        from hetnav.perception.model_io import check_seg_meta, model_from_checkpoint
         from hetnav.perception.nets import fuse_batchnorm
 
+        check_seg_meta(checkpoint, source)
         self.checkpoint_meta = {k: v for k, v in checkpoint.items() if k != "state_dict"}
         self.classes: tuple[str, ...] = tuple(checkpoint["model_config"]["classes"])
         self.label_values: tuple[int, ...] = tuple(

@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from hetnav.errors import UsageError
+from hetnav.fileio import atomic_path
 
 __all__ = [
     "EpochSampler",
@@ -85,9 +86,8 @@ def colour_jitter(imgs: list[np.ndarray], rng: np.random.Generator, j: float) ->
 
 
 def atomic_save(obj: Any, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(obj, tmp)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
 
 
 def save_state(

@@ -13,6 +13,7 @@ The grid returned keeps the file's row order (row 0 = the file's first row), so 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +23,8 @@ from hetnav.errors import MapFormatError
 
 __all__ = ["Problem", "read_movingai_map", "read_scenarios"]
 
+#: the largest side a map may have (the benchmark's largest maps are a few thousand cells)
+MAX_SIDE = 100_000
 PASSABLE = frozenset(".GS")
 BLOCKED = frozenset("@OTW")
 
@@ -57,7 +60,7 @@ def read_movingai_map(path: str | Path) -> np.ndarray:
         if len(parts) == 2:
             header[parts[0]] = parts[1]
         elif parts:
-            raise MapFormatError(f"{p}:{i + 1}: unexpected header line {lines[i]!r}")
+            raise MapFormatError(f"{p}:{i + 1}: unexpected header line {lines[i][:80]!r}")
         i += 1
     if i == len(lines):
         raise MapFormatError(f"{p}: no 'map' line")
@@ -66,6 +69,8 @@ def read_movingai_map(path: str | Path) -> np.ndarray:
         W = int(header["width"])
     except (KeyError, ValueError):
         raise MapFormatError(f"{p}: header needs integer 'height' and 'width'") from None
+    if not (1 <= H <= MAX_SIDE and 1 <= W <= MAX_SIDE):
+        raise MapFormatError(f"{p}: height and width must be in 1..{MAX_SIDE}, got {H} and {W}")
     if header.get("type", "octile") != "octile":
         raise MapFormatError(f"{p}: type {header['type']!r} is not supported (octile only)")
     rows = lines[i + 1 : i + 1 + H]
@@ -102,15 +107,18 @@ def read_scenarios(path: str | Path) -> list[Problem]:
         if len(f) != 9:
             raise MapFormatError(f"{p}:{n}: expected 9 tab-separated fields, got {len(f)}")
         try:
-            problems.append(
-                Problem(
-                    bucket=int(f[0]),
-                    map_name=f[1],
-                    start=(int(f[4]), int(f[5])),
-                    goal=(int(f[6]), int(f[7])),
-                    optimal_length=float(f[8]),
-                )
+            prob = Problem(
+                bucket=int(f[0]),
+                map_name=f[1],
+                start=(int(f[4]), int(f[5])),
+                goal=(int(f[6]), int(f[7])),
+                optimal_length=float(f[8]),
             )
         except ValueError:
-            raise MapFormatError(f"{p}:{n}: malformed field in {line!r}") from None
+            raise MapFormatError(f"{p}:{n}: malformed field in {line[:80]!r}") from None
+        if min(*prob.start, *prob.goal) < 0 or not 0 <= prob.optimal_length < math.inf:
+            raise MapFormatError(
+                f"{p}:{n}: cells must be >= 0 and the optimal length finite and >= 0"
+            )
+        problems.append(prob)
     return problems

@@ -51,7 +51,10 @@ from markupsafe import Markup, escape
 from hetnav import __version__
 from hetnav.episode import OUTCOMES
 from hetnav.errors import UsageError
+from hetnav.fileio import atomic_write
 from hetnav.metrics import WILSON_Z95, wilson_interval
+from hetnav.paths import PathEscape, resolve_inside
+from hetnav.values import is_finite_number
 
 __all__ = [
     "BASELINE_METRICS",
@@ -159,10 +162,7 @@ class ReportInputError(UsageError):
 
 def _finite(v: Any) -> float | None:
     """``v`` as a float, or None when it is missing, not a number, NaN or infinite."""
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        return None
-    f = float(v)
-    return f if math.isfinite(f) else None
+    return float(v) if is_finite_number(v) else None  # an int beyond a float's: None
 
 
 def _mean(values: Iterable[Any]) -> float | None:
@@ -203,20 +203,6 @@ def _figure_png(fig) -> bytes:
     return buf.getvalue()
 
 
-def _write_atomic(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename,
-    so that a reader never sees a half-written file."""
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_bytes(raw)
-        tmp.replace(path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise UsageError(f"{path}: cannot write: {exc.strerror}") from None
-
-
 def _href(target: Path, from_dir: Path) -> str:
     """A relative link from a page in ``from_dir`` to ``target``."""
     rel = Path(os.path.relpath(target, from_dir)).as_posix()
@@ -239,6 +225,10 @@ def _load_json(path: Path, what: str) -> Any:
         raise ReportInputError(
             f"{path}: line {exc.lineno}: not valid JSON ({exc.msg} at column {exc.colno})"
         ) from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise ReportInputError(f"{path}: not valid JSON ({str(exc).split(';')[0]})") from None
+    except RecursionError:
+        raise ReportInputError(f"{path}: not valid JSON (nested too deeply)") from None
 
 
 def _read_png(path: Path) -> bytes | None:
@@ -285,6 +275,9 @@ def read_results(path: Path) -> tuple[dict[str, Result], list[str]]:
         raise ReportInputError(str(exc)) from None
     except OSError as exc:
         raise ReportInputError(f"{path}: cannot read: {exc.strerror}") from None
+    except (ValueError, RecursionError) as exc:  # a line the JSON parser itself refuses
+        reason = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+        raise ReportInputError(f"{path}: not valid JSON ({reason.split(';')[0]})") from None
     final: dict[str, Result] = {}
     for i, row in enumerate(rows, 1):
         final_row = _check_result(row, path, i)
@@ -308,6 +301,10 @@ def _check_result(row: Any, path: Path, i: int) -> dict[str, Any]:
                 raise ReportInputError(f"{where}: an 'ok' line needs {key!r}")
         if not isinstance(row["log"], str) or not row["log"]:
             raise ReportInputError(f"{where}: 'log' must be a relative path")
+        try:  # the log (and the picture drawn beside it) stays inside the suite folder
+            resolve_inside(row["log"], path.parent)
+        except PathEscape as exc:
+            raise ReportInputError(f"{where}: 'log' {exc}") from None
         obstacles = row.setdefault("obstacles", [])
         if obstacles is None:
             obstacles = row["obstacles"] = []
@@ -701,7 +698,11 @@ def _fusion_section(suite_dir: Path) -> dict[str, Any] | None:
     for k, ((kind, source), group) in enumerate(
         sorted(pairs.items(), key=lambda kv: (kv[0][0], order.get(kv[0][1], 99), kv[0][1]))
     ):
-        png = _read_png(suite_dir / "fusion" / f"clouds_{kind}.png")
+        try:  # the kind names a picture: it must not lead out of the folder
+            cloud_png = resolve_inside(f"clouds_{kind}.png", suite_dir / "fusion")
+        except PathEscape as exc:
+            raise ReportInputError(f"{path}: clouds: kind {exc}") from None
+        png = _read_png(cloud_png)
         first_of_kind = all(entry["kind"] != kind for entry in out["clouds"])
         use_suite_png = png is not None and first_of_kind
         out["clouds"].append(
@@ -1129,7 +1130,7 @@ def write_report(
             log_href=_href(e.log_path, e.page.parent),
             suite_name=str(suite.get("name", root.name)),
         )
-        _write_atomic(e.page, html)
+        atomic_write(e.page, html)
         if e.id not in shown:
             e.png = None  # keep only the pictures the summary shows
 
@@ -1234,5 +1235,5 @@ def write_report(
         heights=heights,
         cards=[_model_card("seg", "segmentation"), _model_card("depth", "depth")],
     )
-    _write_atomic(index, html)
+    atomic_write(index, html)
     return index

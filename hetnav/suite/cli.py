@@ -128,7 +128,7 @@ def _suite(args: argparse.Namespace) -> int:
     res.name = f"suite-{suite.name}"
     res.notes.append(
         f"{run.total} episodes: {run.skipped} already recorded, {run.ran} attempts now "
-        f"({run.ok} ok, {run.failed} failed twice) in {run.wall_s:.0f} s (SLAM maps "
+        f"({run.ok} ok, {run.failed} failed on every try) in {run.wall_s:.0f} s (SLAM maps "
         f"{run.maps_s:.0f} s) with {args.workers} {args.backend} worker(s); results in "
         f"{out / 'results.jsonl'}"
     )
@@ -183,8 +183,9 @@ def _fusion_eval(suite, out: Path, *, quiet: bool) -> None:
 
 def _heights(args: argparse.Namespace) -> int:
     from hetnav.bench.common import BenchResult, Row, emit
+    from hetnav.fileio import atomic_json
     from hetnav.suite.heights import figures, height_bins, plot_heights
-    from hetnav.suite.runner import _atomic_json, final_results
+    from hetnav.suite.runner import final_results
     from hetnav.suite.spec import SENSOR_CONFIGS, resolve_suite
 
     suite = resolve_suite(args.suite)
@@ -205,7 +206,7 @@ def _heights(args: argparse.Namespace) -> int:
     rows = height_bins(results)
     # an episode whose obstacle found no place on the path has nothing to say about heights
     unplaced = [r["id"] for r in results if r["status"] == "ok" and not r.get("obstacles")]
-    _atomic_json(out / "heights_bins.json", rows)
+    atomic_json(out / "heights_bins.json", rows)
     png = plot_heights(rows, out / "heights.png")
     res = BenchResult("heights")
     for r in rows:

@@ -20,11 +20,18 @@ per world (in parallel), so that no two workers build the same map.
 
 A failed attempt (an exception, or a worker process that died) is recorded as an error and
 retried once. ``--resume`` runs what is missing: episodes with no ``ok`` line and fewer than
-two attempts. A run stopped by SIGINT (or killed) loses at most the episodes in flight.
+two attempts that raised (a worker that died, ``"died": true`` on its line, was killed from
+outside as often as by the episode, so a resume tries those again). A run stopped by SIGINT
+or SIGTERM (or killed) loses at most the episodes in flight: the workers ignore SIGINT (a
+Ctrl-C reaches the main process, which stops them) and, on Linux, die with the main process
+rather than run on as orphans. Before any work, the folder must be writable and have room
+for the logs (:data:`MB_PER_EPISODE`); a write that fails later (a full disk) stops the run
+with a one-line error, the lines already written intact.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -35,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from hetnav.errors import UsageError
+from hetnav.fileio import atomic_json
 from hetnav.suite.spec import EpisodeTask, Suite, WorldRef, log_name
 
 __all__ = ["SuiteRun", "read_results", "run_suite"]
@@ -46,6 +54,9 @@ EPISODES = "episodes"
 ATTEMPTS = 2
 #: the keys of a result line that are wall times (they differ from run to run)
 TIMING_KEYS = ("wall_s", "loop_wall_s")
+#: free space a run asks for per episode still to run, and on top [MB] (a log is 50-150 kB)
+MB_PER_EPISODE = 1.0
+MB_MARGIN = 20.0
 #: relative cost of an episode per configuration (longest first balances the workers)
 _COST = {"fusion": 10.0, "camera": 10.0, "lidar": 1.0, "oracle": 1.0, "none": 1.0}
 
@@ -76,7 +87,10 @@ def read_results(path: str | Path, *, repair: bool = False) -> tuple[list[dict[s
     p = Path(path)
     if not p.exists():
         return [], ""
-    raw = p.read_bytes()
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise UsageError(f"{p}: cannot read: {exc.strerror}") from None
     lines = raw.split(b"\n")
     note = ""
     if lines and lines[-1] == b"":
@@ -98,25 +112,48 @@ def read_results(path: str | Path, *, repair: bool = False) -> tuple[list[dict[s
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             what = exc.msg if isinstance(exc, json.JSONDecodeError) else "not UTF-8 text"
             raise UsageError(f"{p}: line {i}: not valid JSON ({what})") from None
+        except (ValueError, RecursionError) as exc:  # a 5000-digit number, deep nesting
+            why = " ".join(str(exc).split())[:80] or type(exc).__name__
+            raise UsageError(f"{p}: line {i}: not valid JSON ({why})") from None
         if not isinstance(d, dict) or not isinstance(d.get("id"), str) or "status" not in d:
             raise UsageError(f"{p}: line {i}: not a result line (an object with id and status)")
         out.append(d)
     return out, note
 
 
-def _append_line(fd: int, record: dict[str, Any]) -> None:
+def _append_line(fd: int, record: dict[str, Any], path: Path) -> None:
     data = (json.dumps(record, sort_keys=True, allow_nan=True) + "\n").encode("utf-8")
-    n = os.write(fd, data)  # one write: a whole line or (killed) nothing
-    if n != len(data):  # pragma: no cover - a full disk
-        raise UsageError(f"results.jsonl: short write ({n} of {len(data)} bytes)")
-    os.fsync(fd)
+    try:
+        n = os.write(fd, data)  # one write: a whole line or (killed) nothing
+        if n != len(data):  # a full disk part-way: take the part back
+            os.ftruncate(fd, os.lseek(fd, 0, os.SEEK_END) - n)
+            raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} ({n} of {len(data)} bytes)")
+        os.fsync(fd)
+    except OSError as exc:
+        raise UsageError(
+            f"{path}: cannot append a result: {exc.strerror or exc}; the lines before it are "
+            "intact, --resume goes on once there is room"
+        ) from None
 
 
-def _atomic_json(path: Path, obj: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True, allow_nan=True) + "\n", "utf-8")
-    tmp.replace(path)
+def _check_room(out: Path, episodes: int) -> None:
+    """Fail at once, before any work, when ``out`` is not writable or too full."""
+    import shutil
+
+    probe = out / f".hetnav-write-probe-{os.getpid()}"
+    try:
+        with open(probe, "wb") as f:
+            f.write(b"x")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"{out}: the output folder is not writable: {exc.strerror}") from None
+    need = MB_MARGIN + MB_PER_EPISODE * episodes
+    free = shutil.disk_usage(out).free / 1e6
+    if free < need:
+        raise UsageError(
+            f"{out}: only {free:.0f} MB free; {episodes} episodes need about {need:.0f} MB "
+            "(free some space or choose another --out)"
+        )
 
 
 # -- the work of one episode (in a worker) ---------------------------------------------------
@@ -175,7 +212,7 @@ def run_task(task: dict[str, Any], out: str, cache: str | None) -> dict[str, Any
         return _error_line(task, f"{type(exc).__name__}: {exc}")
 
 
-def _error_line(task: dict[str, Any], why: str) -> dict[str, Any]:
+def _error_line(task: dict[str, Any], why: str, *, died: bool = False) -> dict[str, Any]:
     """The result line of a failed attempt: the task's keys and a one-line reason."""
     return {
         "id": task["id"],
@@ -183,6 +220,7 @@ def _error_line(task: dict[str, Any], why: str) -> dict[str, Any]:
         "variant": task["variant"],
         "status": "error",
         "error": " ".join(why.split())[:500],
+        "died": died,
         "world": task["world"],
         "config": task["config"],
         "seed": task["seed"],
@@ -190,6 +228,26 @@ def _error_line(task: dict[str, Any], why: str) -> dict[str, Any]:
 
 
 # -- backends --------------------------------------------------------------------------------
+
+
+def _worker_init() -> None:
+    """In each pool worker: leave SIGINT to the main process, and die with it."""
+    import signal
+    import sys
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:  # PR_SET_PDEATHSIG: SIGKILL this worker when its parent dies
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
+            pass
+        from multiprocessing import parent_process
+
+        parent = parent_process()
+        if parent is not None and os.getppid() != parent.pid:  # it died before prctl
+            os._exit(1)
 
 
 class _Local:
@@ -208,7 +266,9 @@ class _Local:
         from concurrent.futures import ProcessPoolExecutor
         from multiprocessing import get_context
 
-        self.ex = ProcessPoolExecutor(self.workers, mp_context=get_context("spawn"))
+        self.ex = ProcessPoolExecutor(
+            self.workers, mp_context=get_context("spawn"), initializer=_worker_init
+        )
 
     def __exit__(self, *exc: object) -> None:
         if self.ex is not None:
@@ -352,7 +412,22 @@ def _prepare(suite: Suite, out: Path, tasks: list[EpisodeTask], resume: bool) ->
     else:
         if (out / RESULTS).exists() and (out / RESULTS).stat().st_size:
             raise UsageError(f"{out}: has {RESULTS} but no {SUITE_JSON}; choose another --out")
-        _atomic_json(sj, want)
+        atomic_json(sj, want)
+
+
+def _sigterm_interrupts() -> Callable[[], None]:
+    """Make SIGTERM stop a run as SIGINT does (in the main thread); returns the undo."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def stop(signum, frame):  # noqa: ARG001 - the signal handler's signature
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGTERM, stop)
+    return lambda: signal.signal(signal.SIGTERM, before)
 
 
 def run_suite(
@@ -386,7 +461,8 @@ def run_suite(
     _prepare(suite, out, tasks, resume)
     lines, note = read_results(out / RESULTS, repair=True)
     known = {t.id for t in tasks}
-    attempts: dict[str, int] = {}
+    attempts: dict[str, int] = {}  # attempts recorded, this run's included (the line's number)
+    raised: dict[str, int] = {}  # of which the episode raised (a worker that died not counted)
     ok_ids: set[str] = set()
     for d in lines:
         if d["id"] not in known:
@@ -394,15 +470,25 @@ def run_suite(
         attempts[d["id"]] = max(attempts.get(d["id"], 0), int(d.get("attempt", 1)))
         if d["status"] == "ok":
             ok_ids.add(d["id"])
-    todo = [t for t in tasks if t.id not in ok_ids and attempts.get(t.id, 0) < ATTEMPTS]
+        elif not d.get("died"):
+            raised[d["id"]] = raised.get(d["id"], 0) + 1
+    todo = [t for t in tasks if t.id not in ok_ids and raised.get(t.id, 0) < ATTEMPTS]
     run = SuiteRun(out, len(tasks), skipped=len(tasks) - len(todo), repaired=note)
+    if todo:
+        _check_room(out, len(todo))
     if workers > 1 or backend == "ray":  # the longest first: the workers finish together
         todo.sort(key=lambda t: (-_COST.get(t.config, 1.0), t.index))
     if limit is not None:
         todo = todo[:limit]
     threads = None
-    fd = os.open(out / RESULTS, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    res_path = out / RESULTS
+    try:
+        fd = os.open(res_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise UsageError(f"{res_path}: cannot open for appending: {exc.strerror}") from None
     bar = None
+    tries: dict[str, int] = {}  # attempts in this run
+    restore_term = _sigterm_interrupts()
     try:
         pool = _Ray(workers, address) if backend == "ray" else _Local(workers)
         with pool:
@@ -430,23 +516,29 @@ def run_suite(
                 for item, res, why in pool.map_unordered(run_task, queue, (str(out), cache_dir)):
                     tid = item["id"]
                     attempts[tid] = attempts.get(tid, 0) + 1
-                    if res is None:
-                        res = _error_line(item, why or "unknown failure")
+                    tries[tid] = tries.get(tid, 0) + 1
+                    if res is None:  # nothing came back: the worker (or Ray) died
+                        res = _error_line(item, why or "unknown failure", died=True)
+                    elif res["status"] != "ok":
+                        raised[tid] = raised.get(tid, 0) + 1
                     res["attempt"] = attempts[tid]
-                    _append_line(fd, res)
+                    _append_line(fd, res, res_path)
                     run.ran += 1
                     run.results.append(res)
-                    if res["status"] == "ok":
+                    done = res["status"] == "ok"
+                    if done:
                         run.ok += 1
-                    elif attempts[tid] < ATTEMPTS:
+                    elif raised.get(tid, 0) < ATTEMPTS and tries[tid] < ATTEMPTS:
                         retry.append(item)
                     else:
                         run.failed += 1
-                    if res["status"] == "ok" or attempts[tid] >= ATTEMPTS:
+                        done = True
+                    if done:
                         bar.update(1)
                     bar.set_postfix(ok=run.ok, errors=run.failed, refresh=False)
                 queue = retry
     finally:
+        restore_term()
         if bar is not None:
             bar.close()
         os.close(fd)

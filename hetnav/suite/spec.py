@@ -11,7 +11,7 @@ settings; :func:`load_suite` validates it (every error names the file and the ke
     seed = 0
 
     [[worlds]]
-    file = "corridor-3.json"          # relative to the suite file, then to worlds/
+    file = "corridor-3.json"          # beside the suite file, then in worlds/ (never outside)
     [[worlds]]
     generator = "corridor"            # hetnav worlds generate's generators
     seeds = [10, 12]                  # first and last seed, inclusive
@@ -33,6 +33,10 @@ world is ``seed + k * repetitions + r``, whatever the configuration and variant,
 seed places the same obstacles (whatever their heights) in every configuration and variant,
 and over the worlds the seeds run on (and the obstacle kinds, drawn in turn by seed, with
 them). An episode's id is ``WORLD/CONFIG[/VARIANT]/rNNN``.
+
+The files a suite names (world files, a ``from-map`` generator's ``map``, the ``baseline``)
+are relative paths that stay inside the suite's folder (world files: or the repository's
+``worlds/``): an absolute path, ``..`` out of it or a symlink pointing out is an error.
 """
 
 from __future__ import annotations
@@ -43,7 +47,8 @@ from pathlib import Path
 from typing import Any
 
 from hetnav.config import SENSOR_CONFIGS, EpisodeConfig, from_mapping, read_toml
-from hetnav.errors import ConfigError
+from hetnav.errors import ConfigError, HetnavError
+from hetnav.paths import PathEscape, resolve_inside
 
 __all__ = [
     "PRESETS",
@@ -74,6 +79,8 @@ _TOP_KEYS = {
     "baseline",
 }
 _SWEEP_FIELDS = {"z_min_m": "obstacle_z_min_m", "height_m": "obstacle_height_m"}
+#: a generator world entry names at most this many seeds
+MAX_SEEDS = 10_000
 
 
 @dataclass(frozen=True)
@@ -222,6 +229,15 @@ def _err(path: Path, key: str, msg: str) -> ConfigError:
     return ConfigError(f"{path}: {key}: {msg}")
 
 
+def _inside(ref: str, path: Path, key: str, *also: Path) -> Path:
+    """The file ``ref`` names, beside the suite file (then in ``also``); a path that leaves
+    those folders is an error naming ``key`` (:func:`hetnav.paths.resolve_inside`)."""
+    try:
+        return resolve_inside(ref, path.parent, also=also)
+    except PathEscape as exc:
+        raise _err(path, key, str(exc)) from None
+
+
 def _int(d: dict, key: str, path: Path, prefix: str, default: int, lo: int) -> int:
     v = d.get(key, default)
     if not isinstance(v, int) or isinstance(v, bool):
@@ -283,9 +299,8 @@ def parse_suite(data: dict[str, Any], path: Path, *, source: str) -> Suite:
             f = w["file"]
             if not isinstance(f, str):
                 raise _err(path, pre + "file", f"must be a string, got {f!r}")
-            cand = [path.parent / f, WORLDS_DIR / f, Path(f)]
-            hit = next((c for c in cand if c.is_file()), None)
-            if hit is None:
+            hit = _inside(f, path, pre + "file", WORLDS_DIR)
+            if not hit.is_file():
                 raise _err(
                     path,
                     pre + "file",
@@ -297,7 +312,7 @@ def parse_suite(data: dict[str, Any], path: Path, *, source: str) -> Suite:
             worlds.append(WorldRef(spec.name, file=str(hit.resolve())))
         else:
             g = w["generator"]
-            if g not in GENERATORS:
+            if not isinstance(g, str) or g not in GENERATORS:
                 raise _err(
                     path, pre + "generator", f"must be one of {', '.join(GENERATORS)}, got {g!r}"
                 )
@@ -314,14 +329,19 @@ def parse_suite(data: dict[str, Any], path: Path, *, source: str) -> Suite:
                     pre + "seeds",
                     f"must be [first, last] with 0 <= first <= last, got {seeds!r}",
                 )
+            if seeds[1] - seeds[0] >= MAX_SEEDS:
+                raise _err(path, pre + "seeds", f"spans more than {MAX_SEEDS} seeds, got {seeds!r}")
             params = w.get("params", {})
             if not isinstance(params, dict):
                 raise _err(path, pre + "params", f"must be a table, got {params!r}")
+            if g == "from-map" and isinstance(params.get("map"), str):
+                # a map is read like a world file: beside the suite, never from elsewhere
+                params = {**params, "map": str(_inside(params["map"], path, pre + "params.map"))}
             for s in range(seeds[0], seeds[1] + 1):
                 try:
                     spec = WorldRef("", generator=g, seed=s, params=dict(params)).load()
-                except (TypeError, ValueError) as exc:
-                    raise _err(path, pre + "params", str(exc).splitlines()[0]) from None
+                except (HetnavError, TypeError, ValueError) as exc:
+                    raise _err(path, pre + "params", str(exc)) from None
                 worlds.append(WorldRef(spec.name, generator=g, seed=s, params=dict(params)))
     names = [w.name for w in worlds]
     dup = next((n for n in names if names.count(n) > 1), None)
@@ -433,8 +453,8 @@ def parse_suite(data: dict[str, Any], path: Path, *, source: str) -> Suite:
     if baseline is not None:
         if not isinstance(baseline, str):
             raise _err(path, "baseline", f"must be a path string, got {baseline!r}")
-        bp = path.parent / baseline
-        baseline = str(bp.resolve()) if bp.exists() else None
+        bp = _inside(baseline, path, "baseline")
+        baseline = str(bp) if bp.exists() else None
     return Suite(
         name,
         desc,

@@ -21,6 +21,7 @@ from typing import Any
 
 from hetnav.errors import SpecError
 from hetnav.types import Pose2D
+from hetnav.values import is_finite_number, short_repr
 
 __all__ = [
     "DECIMALS",
@@ -88,9 +89,9 @@ class _Reader:
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int | float):
             self.fail(f"must be a number, got {_typename(v)}", key)
+        if not is_finite_number(v):
+            self.fail(f"must be finite, got {short_repr(v)}", key)
         v = float(v)
-        if not math.isfinite(v):
-            self.fail(f"must be finite, got {v}", key)
         if gt is not None and not v > gt:
             self.fail(f"must be > {gt:g}, got {v:g}", key)
         if ge is not None and not v >= ge:
@@ -144,8 +145,8 @@ class _Reader:
             self.fail("must be a list of 3 numbers", key)
         out = []
         for i, c in enumerate(v):
-            if isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c):
-                self.fail(f"must be a finite number, got {c!r}", f"{key}[{i}]")
+            if not is_finite_number(c):
+                self.fail(f"must be a finite number, got {short_repr(c)}", f"{key}[{i}]")
             out.append(float(c))
         return (out[0], out[1], out[2])
 
@@ -156,6 +157,10 @@ class _Reader:
         if len(v) > max_len:
             self.fail(f"must have at most {max_len} entries, got {len(v)}", key)
         return v
+
+    def obj(self, key: str) -> _Reader:
+        """A required object (null is refused like any other non-object)."""
+        return _Reader(self.raw(key), self.where(key), self.source)
 
     def sub(self, key: str, default: Any = ...) -> _Reader | None:
         v = self.raw(key, default)
@@ -508,11 +513,9 @@ class WorldSpec:
 
     def save(self, path: str | Path) -> None:
         """Write atomically (temporary file then rename), so a crash never leaves half a file."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(f".{p.name}.tmp")
-        tmp.write_text(self.to_json(), encoding="utf-8")
-        tmp.replace(p)
+        from hetnav.fileio import atomic_write
+
+        atomic_write(path, self.to_json())
 
     @classmethod
     def from_dict(cls, data: Any, *, source: str | None = None) -> WorldSpec:
@@ -525,10 +528,10 @@ class WorldSpec:
             )
         name = r.string("name")
         description = r.string("description", "", max_len=4000)
-        gen = GeneratorInfo.read(r.sub("generator"))  # type: ignore[arg-type]
-        extent = Extent.read(r.sub("extent"))  # type: ignore[arg-type]
-        start = _pose_from(r.sub("start"))  # type: ignore[arg-type]
-        goal = _pose_from(r.sub("goal"))  # type: ignore[arg-type]
+        gen = GeneratorInfo.read(r.obj("generator"))
+        extent = Extent.read(r.obj("extent"))
+        start = _pose_from(r.obj("start"))
+        goal = _pose_from(r.obj("goal"))
         for key, pose in (("start", start), ("goal", goal)):
             if not extent.contains(pose.x, pose.y):
                 r.fail(f"({pose.x:g}, {pose.y:g}) lies outside the extent", key)
@@ -544,8 +547,8 @@ class WorldSpec:
             r.fail(f"must be an object, got {_typename(metrics_raw)}", "metrics")
         metrics: dict[str, float] = {}
         for k, v in metrics_raw.items():
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                r.fail(f"must be a finite number, got {v!r}", f"metrics.{k}")
+            if not is_finite_number(v):
+                r.fail(f"must be a finite number, got {short_repr(v)}", f"metrics.{k}")
             metrics[str(k)] = float(v)
         r.done()
         return cls(
@@ -572,8 +575,13 @@ class WorldSpec:
             raise SpecError(
                 f"line {exc.lineno} column {exc.colno}", f"invalid JSON: {exc.msg}", source=source
             ) from None
-        except ValueError as exc:
-            raise SpecError("(top level)", str(exc), source=source) from None
+        except ValueError as exc:  # NaN / Infinity, or an integer of too many digits
+            problem = str(exc).split(";")[0].strip()
+            raise SpecError("(top level)", f"invalid JSON: {problem}", source=source) from None
+        except RecursionError:
+            raise SpecError(
+                "(top level)", "invalid JSON: nested too deeply", source=source
+            ) from None
         return cls.from_dict(data, source=source)
 
     @classmethod

@@ -269,6 +269,179 @@ def test_interrupting_and_resuming_loses_and_duplicates_nothing(reference, tmp_p
     assert _lines(out) == want
 
 
+def _workers(pid: int) -> list[int]:
+    """The pool's worker processes of suite process ``pid`` (not the resource tracker)."""
+    out = []
+    for child in Path(f"/proc/{pid}/task").glob("*/children"):
+        for c in child.read_text().split():
+            try:
+                cmd = Path(f"/proc/{c}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"spawn_main" in cmd:
+                out.append(int(c))
+    return sorted(out)
+
+
+@pytest.fixture(scope="module")
+def bigger(tmp_path_factory) -> tuple[Path, dict]:
+    """The tiny suite with four repetitions (8 episodes), run once uninterrupted."""
+    d = tmp_path_factory.mktemp("bigger")
+    path = d / "tiny4.toml"
+    path.write_text(TINY.replace("repetitions = 2", "repetitions = 4"), encoding="utf-8")
+    out = d / "ref"
+    run = run_suite(load_suite(path), out, progress=False)
+    assert run.ok == run.total == 8
+    return path, _lines(out)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux's /proc")
+@pytest.mark.parametrize("seed", [1, 2])
+def test_random_interruptions_of_the_main_process_and_workers_lose_nothing(bigger, tmp_path, seed):
+    """Seeded random moments: SIGINT or SIGKILL to the main process or to one worker,
+    several per run, then --resume until done; the final results equal an uninterrupted
+    run's, every line is whole, and no episode is recorded ok twice."""
+    import numpy as np
+
+    path, want = bigger
+    rng = np.random.default_rng(seed)
+    # every kind of interruption once, in a seeded order, then two drawn at random
+    kinds = [(who, sig) for who in ("main", "worker") for sig in (signal.SIGINT, signal.SIGKILL)]
+    plan = [kinds[i] for i in rng.permutation(4)] + [kinds[i] for i in rng.integers(4, size=2)]
+    out = tmp_path / "out"
+    err = tmp_path / "stderr.txt"
+    events = []
+    for rnd in range(len(plan) + 2):
+        args = ["suite", str(path), "--out", str(out), "--quiet", "--workers", "2"]
+        proc = _start(args + (["--resume"] if rnd else []), err)
+        while proc.poll() is None:
+            try:
+                proc.wait(timeout=float(rng.uniform(0.3, 4.0)))
+                break
+            except subprocess.TimeoutExpired:
+                pass
+            if len(events) == len(plan):
+                continue  # every interruption made: let this run finish
+            who, sig = plan[len(events)]
+            workers = _workers(proc.pid)
+            if who == "worker":
+                if not workers:
+                    continue  # none started (yet): try at the next moment
+                victim = workers[int(rng.integers(len(workers)))]
+                events.append((rnd, who, sig.name))
+                try:
+                    os.kill(victim, sig)
+                except ProcessLookupError:
+                    pass
+            else:
+                events.append((rnd, who, sig.name))
+                proc.send_signal(sig)
+                proc.wait(timeout=120)
+        note = f"run {rnd}, events {events}: {err.read_text()[-400:]}"
+        assert proc.returncode in (0, 130, -signal.SIGKILL), note
+        assert not _workers(proc.pid)  # no orphan runs on
+        if proc.returncode == 0:
+            break
+    else:
+        pytest.fail(f"never finished: {events}")
+    assert "Traceback" not in err.read_text()
+    raw = (out / "results.jsonl").read_bytes()
+    assert raw.endswith(b"\n")
+    lines = [json.loads(x) for x in raw.splitlines()]  # every line whole
+    died = sum(bool(d.get("died")) for d in lines)
+    print(f"interruptions (run, target, signal): {events}; {died} attempts died with a worker")
+    ok = [d["id"] for d in lines if d["status"] == "ok"]
+    assert sorted(ok) == sorted(want) and len(ok) == len(set(ok)), events
+    assert _lines(out) == want, events
+
+
+def test_sigint_to_a_worker_is_left_to_the_main_process(tmp_path):
+    """Workers ignore SIGINT (a Ctrl-C reaches the whole process group; the main process
+    stops them)."""
+    from hetnav.suite.runner import _worker_init
+
+    code = (
+        "import os, signal, time, sys\n"
+        "from hetnav.suite.runner import _worker_init\n"
+        "_worker_init()\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(0.2)\n"
+        "print('alive')\n"
+    )
+    assert callable(_worker_init)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "alive", r.stderr
+
+
+def test_a_full_disk_fails_before_any_work(reference, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    path, _ = reference
+    real = shutil.disk_usage
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: real(p)._replace(free=5_000_000))
+    out = tmp_path / "full"
+    assert main(["suite", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "only 5 MB free" in err and str(out) in err
+    assert not (out / "results.jsonl").exists() or not (out / "results.jsonl").stat().st_size
+
+
+def test_an_unwritable_output_folder_fails_at_once(reference, tmp_path, capsys):
+    path, _ = reference
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    assert main(["suite", str(path), "--out", str(blocker / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a-file" in err and "Traceback" not in err
+
+
+def test_a_read_only_output_folder_fails_at_once(reference, tmp_path, capsys):
+    path, _ = reference
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        if os.access(ro, os.W_OK):  # root writes anywhere
+            pytest.skip("running as root: permissions do not stop writes")
+        assert main(["suite", str(path), "--out", str(ro), "--quiet"]) == 2
+        assert "not writable" in capsys.readouterr().err
+    finally:
+        ro.chmod(0o755)
+
+
+def test_a_disk_that_fills_during_the_run_keeps_every_line_written(
+    reference, tmp_path, monkeypatch, capsys
+):
+    import errno
+
+    import hetnav.suite.runner as runner
+
+    path, want = reference
+    real = os.write
+    seen = {"n": 0}
+
+    def write(fd, data):
+        if data.startswith(b'{"') and data.endswith(b"}\n"):  # a result line
+            seen["n"] += 1
+            if seen["n"] == 3:  # the third line: half of it fits (a short write)
+                return real(fd, data[: len(data) // 2])
+            if seen["n"] > 3:  # then the disk is full
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd, data)
+
+    monkeypatch.setattr(runner.os, "write", write)
+    out = tmp_path / "filling"
+    assert main(["suite", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left" in err and "--resume" in err
+    lines = read_results(out / "results.jsonl")[0]  # raises on any bad line
+    assert len(lines) == 2
+    monkeypatch.setattr(runner.os, "write", real)
+    assert main(["suite", str(path), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert _lines(out) == want
+
+
 @pytest.mark.slow
 def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path):
     pytest.importorskip("ray", reason="Ray is the optional `ray` extra")
