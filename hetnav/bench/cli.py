@@ -29,6 +29,7 @@ BENCHES: dict[str, str] = {
 #: ``hetnav eval NAME`` -> module
 EVALS: dict[str, str] = {
     "fusion": "hetnav.fusion.evaluate",
+    "placement": "hetnav.fusion.placement",
     "mapping": "hetnav.mapping.evaluate_sim",
     "localization": "hetnav.localization.evaluate",
     "seg": "hetnav.perception.evaluate_seg",

@@ -9,19 +9,23 @@ one from the world's geometry:
 
 * camera-only: the filtered camera cloud (its points in the ROI about the plane);
 * LiDAR-only: the same tracker fed scans alone;
-* fused: the fused track (its corrected cloud in the ROI and the scan points it claimed).
+* fused: the fused tracks on the obstacle (their ``plane_points``: the scan points they
+  claimed, and their corrected cloud's points in the ROI on the beams that did not return).
 
-Each estimate is the nearest beam of a virtual scan of those points
-(:func:`hetnav.fusion.fuser.virtual_scan`), and the truth it is compared with is the exact,
-noise-free range of the nearest beam on the obstacle's cross-section (between beams a surface
-is sampled by none, so the exact nearest point can be up to a few centimetres nearer at 6 m;
-``gt_surface_m`` keeps that too). The fused cloud is also compared with the cloud the
-same pipeline builds from ground-truth depth (mean symmetric Chamfer distance).
+Each estimate is the nearest range of a virtual scan of those points
+(:func:`hetnav.fusion.fuser.virtual_scan`) on the beams that fall on the obstacle's
+cross-section, and the truth it is compared with is the exact, noise-free range of the
+nearest of those beams. A part that no beam samples (a table's near leg between two beams
+6 m away; ``gt_surface_m`` keeps the exact nearest point) is left out of all three alike:
+what a camera shows there can be neither confirmed nor corrected by the LiDAR. The fused
+cloud is also compared with the cloud the same pipeline builds from ground-truth depth (mean
+symmetric Chamfer distance).
 
-The headline range figures are over the placements the scan can resolve at all (at least two
-beams on the obstacle's cross-section at the plane, from the ground truth); thin parts (a
-chair's 6 cm column or 4 cm table legs a few metres away, which one-degree beams miss) are
-reported on their own, since there fusion can only be as good as the camera.
+The headline range figures are over the placements the scan resolves: every part of the
+obstacle's cross-section at the plane spans two beam spacings or more (:func:`parts_resolved`:
+a box always, a person's 14 cm legs to about 4 m, a chair's 6 cm column to 1.7 m, a table's
+4 cm legs to 1.1 m). Thin parts, which one-degree beams sample now and then or miss, are
+reported on their own: there the camera sees parts no beam confirms or corrects.
 """
 
 from __future__ import annotations
@@ -82,10 +86,31 @@ def beam_hits(cut, origin: np.ndarray, heading: float, lidar) -> np.ndarray:
     return cut.ray_distance(origin, ang)
 
 
-def _near(points: np.ndarray, origin: np.ndarray, heading: float, lidar) -> float:
+def parts_resolved(cut, origin: np.ndarray, lidar, beams: int = 2) -> bool:
+    """Whether every part of the cross-section ``cut`` spans at least ``beams`` beam spacings
+    as seen from ``origin``: the scan can then resolve each one (a 4 cm table leg 2 m away
+    spans 1.1 degrees, between two 1-degree beams or on one)."""
+    if not len(cut):
+        return False
+    dx, dy = cut.cx - origin[0], cut.cy - origin[1]
+    rho = np.maximum(np.hypot(dx, dy), 1e-9)
+    phi = np.arctan2(dy, dx)
+    # half the part's width across the line of sight: a disc's radius, a box's projection
+    half = np.where(
+        cut.kind == 0,
+        cut.hx * np.abs(np.sin(phi - cut.yaw)) + cut.hy * np.abs(np.cos(phi - cut.yaw)),
+        cut.hx,
+    )
+    return bool((2.0 * np.arctan(half / rho) >= beams * lidar.angle_increment).all())
+
+
+def _near(points: np.ndarray, origin: np.ndarray, heading: float, lidar, on: np.ndarray) -> float:
+    """The nearest range an estimate's ``points`` show on the beams ``on`` ((B,) bool: those
+    that fall on the obstacle's cross-section), NaN if it shows none there."""
     if points is None or not len(points):
         return math.nan
-    _, _, r = virtual_scan(points, origin, heading, lidar)
+    beams, _, r = virtual_scan(points, origin, heading, lidar)
+    r = r[on[beams]] if len(r) else r
     return float(r.min()) if len(r) else math.nan
 
 
@@ -103,23 +128,88 @@ def _points_on(tracks, cut, in_plane: bool, tol_m: float = 0.3) -> np.ndarray | 
 
 @dataclass(frozen=True)
 class Placement:
+    """One obstacle in front of the robot at a world's start pose.
+
+    ``distance_m``: from the LiDAR to the obstacle's near face along the robot's heading;
+    ``lateral_m``: its centre's offset to the left; ``size``: ``(length, width, height,
+    z_min)`` [m] (None: the kind's :data:`KIND_DIMS`); ``texture_seed``: a drawn two-colour
+    texture (None: the library's colour). ``hetnav eval placement`` runs one
+    (:meth:`command`)."""
+
     world: str
     kind: str
     distance_m: float
-    lateral_m: float
-    yaw: float
+    lateral_m: float = 0.0
+    yaw: float = 0.0
+    size: tuple[float, float, float, float] | None = None
+    texture_seed: int | None = None
+
+    @property
+    def dims(self) -> tuple[float, float, float, float]:
+        return tuple(self.size) if self.size is not None else KIND_DIMS[self.kind]
+
+    def obstacle(self, start: Pose2D) -> Obstacle:
+        """The obstacle, placed relative to ``start`` (the robot's pose)."""
+        from hetnav.worldgen.spec import TEXTURE_PATTERNS, TextureSpec
+
+        L, W, H, z0 = self.dims
+        c, s = math.cos(start.theta), math.sin(start.theta)
+        ahead = self.distance_m + L / 2
+        ox = start.x + c * ahead - s * self.lateral_m
+        oy = start.y + s * ahead + c * self.lateral_m
+        if self.texture_seed is None:
+            return Obstacle(self.kind, ox, oy, self.yaw, L, W, H, z0)
+        g = np.random.default_rng(self.texture_seed)
+        a, b = (tuple(float(v) for v in g.uniform(0.05, 0.95, 3)) for _ in range(2))
+        tex = TextureSpec(
+            pattern=TEXTURE_PATTERNS[int(g.integers(len(TEXTURE_PATTERNS)))],
+            color_a=a,
+            color_b=b,
+            scale_m=float(g.uniform(0.05, 0.5)),
+            seed=self.texture_seed,
+        )
+        return Obstacle(self.kind, ox, oy, self.yaw, L, W, H, z0, a, tex)
+
+    def command(self, source: str, *, segmentation: str = "ground_truth", seed: int = 0) -> str:
+        """The ``hetnav`` command that runs this placement alone and prints its figures."""
+        parts = [
+            "hetnav eval placement",
+            f"--world {self.world}",
+            f"--kind {self.kind}",
+            f"--distance {self.distance_m!r}",
+            f"--lateral {self.lateral_m!r}",
+            f"--yaw {self.yaw!r}",
+        ]
+        if self.size is not None:
+            parts.append("--size " + ",".join(repr(float(v)) for v in self.size))
+        if self.texture_seed is not None:
+            parts.append(f"--texture-seed {self.texture_seed}")
+        parts += [f"--source {source}", f"--segmentation {segmentation}", f"--seed {seed}"]
+        return " ".join(parts)
+
+
+#: the evaluation's worlds: two canonical corridors and an empty 14 m x 9 m hall
+WORLDS = ("corridor-7", "corridor-3", "hall-5")
+
+
+def world_by_name(name: str, worlds_dir: Path = Path("worlds")) -> WorldSpec:
+    """One of :data:`WORLDS` (the hall is generated; the corridors are canonical files)."""
+    from hetnav.errors import UsageError
+    from hetnav.worldgen import generate
+
+    if name == "hall-5":
+        return generate("hall", 5, width_m=14.0, height_m=9.0, fill=0.0)
+    if name not in WORLDS:
+        raise UsageError(f"--world: unknown world {name!r} (known: {', '.join(WORLDS)})")
+    p = Path(worlds_dir) / f"{name}.json"
+    if not p.exists():
+        raise UsageError(f"{p}: no such world file (--worlds names the folder)")
+    return WorldSpec.load(p)
 
 
 def _worlds(worlds_dir: Path) -> list[WorldSpec]:
-    from hetnav.worldgen import generate
-
-    out = []
-    for name in ("corridor-7", "corridor-3"):
-        p = worlds_dir / f"{name}.json"
-        if p.exists():
-            out.append(WorldSpec.load(p))
-    out.append(generate("hall", 5, width_m=14.0, height_m=9.0, fill=0.0))
-    return out
+    names = [n for n in WORLDS if n == "hall-5" or (worlds_dir / f"{n}.json").exists()]
+    return [world_by_name(n, worlds_dir) for n in names]
 
 
 def _depth_source(name: str):
@@ -192,7 +282,7 @@ def evaluate(
         for pl in bar:
             spec = by_name[pl.world]
             samples.append(
-                _run_placement(
+                run_placement(
                     NavEnv,
                     spec,
                     pl,
@@ -211,26 +301,37 @@ def evaluate(
     return result
 
 
-def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, frames, rng):
-    L, W, H, z0 = KIND_DIMS[pl.kind]
+def run_placement(
+    NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, frames, rng, segmenter=None
+) -> dict[str, Any]:
+    """Fuse ``frames`` frames of one placement with the robot standing at ``spec.start``:
+    the fused tracker (scans and camera objects), a LiDAR-only and a camera-only one; the
+    obstacle's pixels are the ground truth's or, with ``segmenter``, the net's obstacle
+    instances (all of them, as in closed loop). Returns one sample (module docstring)."""
+    from hetnav.perception.segmentation import obstacle_instances
+
     start = spec.start
     c, s = math.cos(start.theta), math.sin(start.theta)
-    ahead = pl.distance_m + L / 2
-    ox = start.x + c * ahead - s * pl.lateral_m
-    oy = start.y + s * ahead + c * pl.lateral_m
-    ob = Obstacle(pl.kind, ox, oy, pl.yaw, L, W, H, z0)
+    ob = pl.obstacle(start)
     with NavEnv(spec, SimConfig()) as env:
         env.reset(seed=int(rng.integers(2**31)), options={"obstacles": [ob], "start": start})
         index = len(spec.obstacles)
         lidar = env.config.lidar
         fused = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
         lidar_only = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
+        camera_only = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
         t_frame = []
         for k in range(frames):
             fr = env.render()
             scan = env.scan()
             depth = depth_fn(fr, rng)
-            inst = np.where(fr.instances == index, index, -1)
+            gt_inst = np.where(fr.instances == index, index, -1)
+            if segmenter is None:
+                inst = gt_inst
+            else:
+                inst = np.full(gt_inst.shape, -1, dtype=np.int32)
+                for j, o in enumerate(obstacle_instances(segmenter(fr.rgb).labels)):
+                    inst[o.mask] = j
             t1 = time.perf_counter()
             objs = camera_objects(
                 depth, inst, fr.intrinsics, fr.T_world_camera, env.pose, lidar.T_base_lidar, fcfg
@@ -238,8 +339,9 @@ def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, f
             out = fused.update(0.2 * k, env.pose, scan, objs)
             t_frame.append(time.perf_counter() - t1)
             lo = lidar_only.update(0.2 * k, env.pose, scan, None)
+            co = camera_only.update(0.2 * k, env.pose, None, objs)
         gt_objs = camera_objects(
-            fr.depth, inst, fr.intrinsics, fr.T_world_camera, env.pose, lidar.T_base_lidar, fcfg
+            fr.depth, gt_inst, fr.intrinsics, fr.T_world_camera, env.pose, lidar.T_base_lidar, fcfg
         )
         pose: Pose2D = env.pose
     origin = np.array([pose.x, pose.y]) + lidar.x_m * np.array([c, s])
@@ -250,26 +352,41 @@ def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, f
     hits = beam_hits(cut, origin, pose.theta, lidar) if in_plane else np.full(1, np.inf)
     # the nearest beam's exact range (between beams the surface is sampled by none)
     gt_near = float(hits.min()) if np.isfinite(hits).any() else math.nan
+    on = np.isfinite(hits) if in_plane else np.zeros(lidar.beams, dtype=bool)
     gt_surface = float(cut.signed_distance(origin[None])[0]) if in_plane else math.nan
+    # the camera object on the obstacle: the ground truth's, or the net's instance that
+    # overlaps the obstacle's true pixels most
     cam = objs[0] if objs else None
+    if segmenter is not None:
+        mask = gt_inst == index
+        overlap = [(int(np.count_nonzero(mask & (inst == o.instance))), o) for o in objs]
+        overlap = [(n, o) for n, o in overlap if n > 0]
+        cam = max(overlap, key=lambda x: x[0])[1] if overlap else None
     cam_near = (
-        _near(cam.cloud[cam.roi], origin, pose.theta, lidar)
+        _near(cam.cloud[cam.roi], origin, pose.theta, lidar, on)
         if cam is not None and cam.roi.any()
         else math.nan
     )
-    tid = out.associations.get(index)
+    tid = out.associations.get(cam.instance) if cam is not None else None
     track = next((t for t in out.tracks if t.id == tid), None)
+    ctid = co.associations.get(cam.instance) if cam is not None else None
+    ctrack = next((t for t in co.tracks if t.id == ctid), None)
     # an obstacle may be several tracks (a table's legs): use every track that lies on it
     fused_pts = _points_on(out.tracks, body, in_plane)
-    fused_near = _near(fused_pts, origin, pose.theta, lidar)
+    fused_near = _near(fused_pts, origin, pose.theta, lidar, on)
     lidar_pts = _points_on(lo.tracks, body, in_plane)
-    lidar_near = _near(lidar_pts, origin, pose.theta, lidar)
+    lidar_near = _near(lidar_pts, origin, pose.theta, lidar, on)
     lt = lidar_pts is not None and len(lidar_pts) > 0
+
+    # any track (of any kind) on the obstacle's body, not only at the plane
+    def on_body(tracks) -> bool:
+        return any(float(body.signed_distance(tr.xy[None])[0]) < 0.3 for tr in tracks)
+
     gt_cloud = gt_objs[0].cloud if gt_objs else np.zeros((0, 3))
     n_beams = int(np.isfinite(hits).sum())
     return {
         "beams_on": n_beams,
-        "resolvable": bool(in_plane and n_beams >= 2),
+        "resolvable": bool(in_plane and n_beams >= 2 and parts_resolved(cut, origin, lidar)),
         "source": source,
         "world": pl.world,
         "kind": pl.kind,
@@ -284,6 +401,17 @@ def _run_placement(NavEnv, spec, pl, source, depth_fn, sigma_fn, fcfg, static, f
         "lidar_detected": bool(lt),
         "fused_lidar_support": bool(track is not None and track.lidar),
         "fused_camera_only": bool(track is not None and track.camera_only),
+        "fused_detected": bool(track is not None or on_body(out.tracks)),
+        "lidar_track_on_body": on_body(lo.tracks),
+        # the fused track's estimate and covariance equal the camera-only tracker's
+        "fused_equals_camera_only": bool(
+            track is not None
+            and ctrack is not None
+            and np.array_equal(track.xy, ctrack.xy)
+            and np.array_equal(track.cov, ctrack.cov)
+        ),
+        "fused_sigma_m": track.sigma_m if track is not None else math.nan,
+        "camera_only_sigma_m": ctrack.sigma_m if ctrack is not None else math.nan,
         "chamfer_fused_m": chamfer_m(track.cloud, gt_cloud)
         if track is not None and track.cloud is not None
         else math.nan,
@@ -317,9 +445,9 @@ def _bins(samples: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def _summarise(samples: list[dict[str, Any]]) -> dict[str, Any]:
-    """Headline figures over the placements the scan resolves (at least two beams on the
-    obstacle's cross-section at the plane); the thin ones (a chair's column, table legs
-    beyond a few metres) are reported beside them, where fused can only be camera-only."""
+    """Headline figures over the placements the scan resolves (:func:`parts_resolved`);
+    the thin ones (a chair's column, table legs beyond a metre or two) are reported beside
+    them."""
     solid = [s for s in samples if s["resolvable"]]
     thin = [s for s in samples if s["in_plane"] and not s["resolvable"]]
     bins = _bins(solid)

@@ -243,8 +243,9 @@ class FusedTrack:
     cov : (2, 2) covariance
     cloud : (N, 3) corrected world cloud, or None if the camera never saw it
     footprint : (M, 2) world points inside the robot's body band, for the costmap
-    plane_points : (K, 3) what the track knows about the scan plane: the corrected cloud's
-        points in the ROI and the scan points it claimed (at the plane's height)
+    plane_points : (K, 3) what the track knows about the scan plane: the scan points it
+        claimed (at the plane's height) and the corrected cloud's points in the ROI on the
+        beams that did not return from it (where a beam did, it measured the surface)
     hits : frames that have updated the track so far
     """
 
@@ -455,7 +456,8 @@ class HeterogeneousFusion:
                 updated.add(track.id)
 
         self._count_misses(updated, pose, origin, scan is not None, objects is not None)
-        return FusionFrame(stamp, tuple(self._output(t) for t in self.tracks), associations)
+        out = tuple(self._output(t, origin, pose.theta) for t in self.tracks)
+        return FusionFrame(stamp, out, associations)
 
     def _mapped_returns(
         self, scan: LaserScan | None, pose: Pose2D, origin: np.ndarray
@@ -612,7 +614,7 @@ class HeterogeneousFusion:
                 keep.append(t)
         self.tracks = keep
 
-    def _output(self, t: _Track) -> FusedTrack:
+    def _output(self, t: _Track, origin: np.ndarray, heading: float) -> FusedTrack:
         lo, hi = self.config.body_band_m
         parts = []
         if t.cloud is not None:
@@ -623,12 +625,20 @@ class HeterogeneousFusion:
         fp = np.concatenate(parts) if parts else np.zeros((0, 2))
         plane = []
         h = self.lidar.height_m
+        lp = t.lidar_points if t.lidar_points is not None else np.zeros((0, 2))
         if t.cloud is not None and len(t.cloud):
             m = np.abs(t.cloud[:, 2] - h) <= self.config.roi_half_m
+            if m.any() and len(lp):
+                # at the plane, a beam that returned from this obstacle measured it (sigma
+                # lidar_sigma_m, far below the camera's): the cloud speaks only for the
+                # beams that did not
+                roi = np.flatnonzero(m)
+                lit = self._bins(polar_from(origin, heading, lp)[:, 1])
+                mine = self._bins(polar_from(origin, heading, t.cloud[roi, :2])[:, 1])
+                m[roi[np.isin(mine, lit)]] = False
             if m.any():
                 plane.append(t.cloud[m])
-        if t.lidar_points is not None and len(t.lidar_points):
-            lp = t.lidar_points
+        if len(lp):
             plane.append(np.column_stack([lp, np.full(len(lp), h)]))
         pp = np.concatenate(plane) if plane else np.zeros((0, 3))
         return FusedTrack(t.id, t.ekf.xy, t.ekf.P, t.lidar, t.camera, t.cloud, fp, pp, t.hits)

@@ -108,16 +108,17 @@ def voxel_downsample(points: np.ndarray, voxel: float = GRID_M) -> np.ndarray:
     pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
     if not voxel > 0:
         raise ValueError(f"voxel must be > 0, got {voxel}")
-    if len(pts) == 0:
-        return np.zeros((0, 3))
     if not np.isfinite(pts).all():
         pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) == 0:
+        return np.zeros((0, 3))
     k = np.floor(pts / voxel).astype(np.int64)
     kmin = k.min(axis=0)
     d = k - kmin
     dims = d.max(axis=0) + 1
     if int(np.prod(dims)) > DENSE_CELLS_MAX:
-        return _voxel_means(pts, float(voxel))  # a wide cloud: sort by cell instead
+        # a wide cloud: sort by cell instead (packed keys sort as the cells' rows do)
+        return _into_own_cells(_voxel_means(pts, float(voxel)), np.unique(k, axis=0), pts, k, voxel)
     # a dense cell index in (x, y, z) order: the same order as sorting packed cell keys
     lin = (d[:, 0] * dims[1] + d[:, 1]) * dims[2] + d[:, 2]
     n_cells = int(np.prod(dims))
@@ -126,7 +127,21 @@ def voxel_downsample(points: np.ndarray, voxel: float = GRID_M) -> np.ndarray:
     out = np.empty((len(occupied), 3))
     for axis in range(3):
         out[:, axis] = np.bincount(lin, weights=pts[:, axis], minlength=n_cells)[occupied]
-    return out / count[occupied, None]
+    cells = np.stack(np.unravel_index(occupied, tuple(dims)), axis=-1) + kmin
+    return _into_own_cells(out / count[occupied, None], cells, pts, k, voxel)
+
+
+def _into_own_cells(
+    means: np.ndarray, cells: np.ndarray, pts: np.ndarray, k: np.ndarray, voxel: float
+) -> np.ndarray:
+    """Clamp each mean ``(M, 3)`` of cell ``cells (M, 3)`` that rounding put outside it into
+    the box of its points (``pts`` in cells ``k``): the mean of points on a cell's lower edge
+    can round just below it (three copies of -0.2 average to -0.20000000000000004, one cell
+    down). Every value in that box lies in the cell, as ``floor(p / voxel)`` is monotone."""
+    for i in np.flatnonzero((np.floor(means / voxel) != cells).any(axis=1)):
+        mine = pts[(k == cells[i]).all(axis=1)]
+        means[i] = np.clip(means[i], mine.min(axis=0), mine.max(axis=0))
+    return means
 
 
 @numba.njit(cache=True)

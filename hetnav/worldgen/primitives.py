@@ -100,7 +100,8 @@ class Shapes2D:
         c, s = np.cos(self.yaw)[None, :], np.sin(self.yaw)[None, :]
         lx, ly = c * px + s * py, -s * px + c * py
         ux, uy = c * dx + s * dy, -s * dx + c * dy
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # a subnormal direction component overflows to inf: a ray parallel to those sides
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t1x, t2x = (-self.hx - lx) / ux, (self.hx - lx) / ux
             t1y, t2y = (-self.hy - ly) / uy, (self.hy - ly) / uy
         inside_x = np.abs(lx) <= self.hx

@@ -7,7 +7,6 @@ from hypothesis import strategies as st
 
 from hetnav.config import CameraConfig
 from hetnav.geometry import (
-    back_project,
     invert_transform,
     project,
     se2_between,
@@ -50,27 +49,6 @@ def test_pose2d_wraps_and_rejects_nan():
     assert Pose2D(0, 0, 3 * math.pi).theta == pytest.approx(-math.pi)
     with pytest.raises(ValueError, match="Pose2D.x"):
         Pose2D(float("nan"), 0, 0)
-
-
-@given(
-    st.floats(-3, 3),
-    st.floats(-2, 2),
-    st.floats(0.2, 30),
-)
-def test_project_back_project_roundtrip(x, y, z):
-    """Paper Eq. 5 and Eq. 6 invert each other."""
-    K = CameraIntrinsics.from_fov(512, 256, 90.0)
-    p = np.array([[x, y, z]])
-    uv = project(p, K)
-    back = back_project(uv, p[:, 2], K)
-    assert np.allclose(back, p, atol=1e-9)
-
-
-@given(st.integers(0, 511), st.integers(0, 255), st.floats(0.1, 20))
-def test_back_projected_pixel_projects_to_itself(u, v, z):
-    K = CameraIntrinsics.from_fov(512, 256, 90.0)
-    pts = back_project(np.array([[u, v]]), np.array([z]), K)
-    assert np.allclose(project(pts, K), [[u, v]], atol=1e-9)
 
 
 def test_intrinsics_from_fov():

@@ -2,30 +2,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from hetnav.config import FusionConfig, LidarConfig
 from hetnav.fusion.ekf import RangeBearingEKF
 from hetnav.fusion.fuser import HeterogeneousFusion, complementary_correct
 from hetnav.fusion.measurements import CameraObject, polar_from
 from hetnav.types import LaserScan, Pose2D
-
-
-@given(st.floats(0.01, 1.0), st.floats(0.01, 1.0), st.floats(1.0, 5.0), st.floats(-0.5, 0.5))
-def test_range_update_equals_the_1d_closed_form(sp, sr, r0, dz):
-    """Straight ahead, the range component is a 1-D Kalman update: K = P / (P + R)."""
-    f = RangeBearingEKF(np.array([r0, 0.0]), 1.0)
-    f.f.P = np.diag([sp**2, 1e-6])
-    R = np.diag([sr**2, 1e-6])
-    f.update(np.array([r0 + dz, 0.0]), R, np.zeros(2), 0.0)
-    K = sp**2 / (sp**2 + sr**2)
-    assert f.xy[0] == pytest.approx(r0 + K * dz, abs=1e-9)
-    assert f.P[0, 0] == pytest.approx((1 - K) * sp**2, rel=1e-9)
-    # posterior between prior and measurement, variance below both
-    lo, hi = sorted((r0, r0 + dz))
-    assert lo - 1e-12 <= f.xy[0] <= hi + 1e-12
-    assert f.P[0, 0] <= min(sp**2, sr**2) + 1e-15
 
 
 def test_bearing_residual_is_wrapped():

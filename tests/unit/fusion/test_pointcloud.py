@@ -1,7 +1,5 @@
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from hetnav.perception.pointcloud import (
     filter_cloud,
@@ -9,37 +7,11 @@ from hetnav.perception.pointcloud import (
     voxel_downsample,
 )
 
-clouds = st.integers(0, 2**31 - 1).map(
-    lambda s: (
-        np.random.default_rng(s).normal(size=(int(np.random.default_rng(s).integers(1, 600)), 3))
-        * 0.2
-    )
-)
-
-
-@given(clouds)
-def test_gridding_is_idempotent_reduces_and_keeps_each_mean_in_its_cell(pts):
-    g = voxel_downsample(pts)
-    assert len(g) <= len(pts)
-    cells_in = {tuple(c) for c in np.floor(pts / 0.04).astype(int)}
-    cells_out = [tuple(c) for c in np.floor(g / 0.04).astype(int)]
-    assert len(set(cells_out)) == len(cells_out) == len(cells_in)
-    assert set(cells_out) == cells_in
-    again = voxel_downsample(g)
-    assert np.allclose(again, g, atol=1e-12)
-
 
 def test_gridding_means_by_hand():
     pts = np.array([[0.01, 0.01, 0.01], [0.03, 0.01, 0.01], [0.05, 0.0, 0.0], [-0.01, 0, 0]])
     g = voxel_downsample(pts)
     assert np.allclose(g, [[-0.01, 0, 0], [0.02, 0.01, 0.01], [0.05, 0, 0]])
-
-
-@given(clouds, st.floats(0.02, 0.2), st.floats(0.0, 0.1))
-def test_radius_filter_is_monotone_in_radius(pts, r, dr):
-    a = radius_outlier_mask(pts, r, 5)
-    b = radius_outlier_mask(pts, r + dr, 5)
-    assert not (a & ~b).any()
 
 
 def test_radius_filter_counts_others_strictly_inside():

@@ -40,3 +40,21 @@ def test_kernel_equals_the_numpy_definition_bit_for_bit():
         want_beams, want_ranges = reference(pts, origin, heading, lidar)
         np.testing.assert_array_equal(beams, want_beams)
         np.testing.assert_array_equal(ranges, want_ranges)
+
+
+def test_parts_resolved_follows_the_beam_spacing():
+    """A 4 cm table leg spans two 1-degree beams to about 1.1 m; a 50 cm box at any range."""
+    from hetnav.fusion.evaluate import parts_resolved
+    from hetnav.worldgen.obstacles import obstacle_primitives
+    from hetnav.worldgen.spec import Obstacle
+
+    lidar, origin = LidarConfig(), np.zeros(2)
+
+    def cut(kind, d, size, height=0.8):
+        ob = Obstacle(kind, d + size / 2, 0.0, 0.0, size, size, height, 0.0)
+        return obstacle_primitives(ob, 0).band(lidar.height_m, lidar.height_m)
+
+    assert parts_resolved(cut("table", 0.6, 0.6), origin, lidar)
+    assert not parts_resolved(cut("table", 2.0, 0.6), origin, lidar)
+    assert parts_resolved(cut("box", 6.0, 0.5), origin, lidar)
+    assert not parts_resolved(cut("low", 2.0, 0.5, 0.15), origin, lidar)  # nothing at the plane

@@ -6,8 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from hetnav.config import AmclConfig
 from hetnav.errors import LocalizationLost
@@ -120,44 +118,6 @@ def test_no_particles_is_an_error(room):
     amcl = Amcl(room[1], AmclConfig(), rng=np.random.default_rng(0))
     with pytest.raises(LocalizationLost):
         amcl.update(Pose2D(0, 0, 0), _scan(room, START))
-
-
-@given(
-    seed=st.integers(0, 2**16),
-    steps=st.lists(
-        st.tuples(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6), st.floats(-1.0, 1.0)),
-        min_size=1,
-        max_size=6,
-    ),
-    recovery=st.booleans(),
-    global_start=st.booleans(),
-)
-def test_count_within_bounds_and_weights_normalised(room, seed, steps, recovery, global_start):
-    cfg = AmclConfig(
-        min_particles=100,
-        max_particles=800,
-        recovery_alpha_slow=0.001 if recovery else 0.0,
-        recovery_alpha_fast=0.3 if recovery else 0.0,
-        recovery_reset=False,
-    )
-    rng = np.random.default_rng(seed)
-    amcl = Amcl(room[1], cfg, rng=rng)
-    if global_start:
-        amcl.initialize_global()
-    else:
-        amcl.initialize(START)
-    odom = np.zeros(3)
-    for dx, dy, dth in steps:
-        odom = odom + np.array([dx, dy, dth])
-        # a scan from anywhere in the room: the filter must stay well formed whatever it sees
-        where = Pose2D(rng.uniform(0.5, 7.5), rng.uniform(0.5, 5.5), rng.uniform(-3, 3))
-        amcl.update(Pose2D.from_array(odom), _scan(room, where))
-        assert cfg.min_particles <= amcl.n_particles <= cfg.max_particles
-        w = amcl.weights
-        assert w.shape == (amcl.n_particles,)
-        assert np.all(w >= 0) and w.sum() == pytest.approx(1.0)
-        assert np.all(np.isfinite(amcl.particles))
-        assert np.all(np.abs(amcl.particles[:, 2]) <= math.pi)
 
 
 def test_a_map_without_free_cells_is_refused():

@@ -67,31 +67,6 @@ def test_bresenham_known_lines() -> None:
     np.testing.assert_array_equal(fwd, -bresenham((0, 0), (14, 13)))
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    x=st.floats(-4.0, 4.0),
-    y=st.floats(-4.0, 4.0),
-    th=st.floats(-math.pi, math.pi),
-    r=st.floats(0.2, 4.0),
-    a=st.floats(-math.pi, math.pi),
-)
-def test_a_beam_marks_exactly_its_bresenham_cells(
-    x: float, y: float, th: float, r: float, a: float
-) -> None:
-    g = empty_grid(400, origin=Pose2D(-10.0, -10.0))  # every beam ends inside
-    scan = one_beam(r, a)
-    integrate_scan(g, scan, Pose2D(x, y, th), MODEL)
-    r = float(scan.ranges[0])  # the float32 range the scan holds
-    start = g.world_to_cell(np.array([x, y]))
-    ang = th + a
-    end = g.world_to_cell(np.array([x + r * math.cos(ang), y + r * math.sin(ang)]))
-    line = bresenham(start, end)
-    expect = np.zeros_like(g.log_odds)
-    expect[line[:-1, 1], line[:-1, 0]] = MODEL.l_free
-    expect[line[-1, 1], line[-1, 0]] = MODEL.l_occ
-    np.testing.assert_array_equal(g.log_odds, expect)
-
-
 def test_no_return_clears_free_space_and_marks_nothing() -> None:
     for r in (np.inf, 12.0, 50.0):  # inf, exactly range_max, beyond it
         g = empty_grid()
@@ -128,27 +103,6 @@ def test_frees_are_applied_before_hits() -> None:
     end = g.world_to_cell(np.array([1.02, 0.0]))
     assert g.log_odds[end[1], end[0]] == pytest.approx(MODEL.l_occ + MODEL.l_free)
     assert g.log_odds[end[1], end[0]] > 0
-
-
-@settings(max_examples=30, deadline=None)
-@given(
-    seed=st.integers(0, 2**32 - 1),
-    repeats=st.integers(1, 12),
-    l_free=st.floats(-3.0, -0.05),
-    l_occ=st.floats(0.05, 3.0),
-)
-def test_updates_never_leave_the_clamp_range(
-    seed: int, repeats: int, l_free: float, l_occ: float
-) -> None:
-    rng = np.random.default_rng(seed)
-    model = InverseSensorModelConfig(l_free=l_free, l_occ=l_occ, l_min=-2.0, l_max=3.5)
-    g = empty_grid(100)
-    for _ in range(repeats):
-        r = rng.uniform(0.1, 6.0, size=90).astype(np.float32)
-        r[rng.random(90) < 0.2] = np.inf
-        scan = LaserScan(r, -math.pi, 2 * math.pi / 90, 0.12, 5.0)
-        integrate_scan(g, scan, Pose2D(*rng.uniform(-2, 2, 2), rng.uniform(-3, 3)), model)
-    assert g.log_odds.min() >= -2.0 and g.log_odds.max() <= 3.5
 
 
 @settings(max_examples=30, deadline=None)

@@ -1,4 +1,5 @@
-"""Grid A*: exact costs (Dijkstra), valid paths, typed failures, Moving AI conformance."""
+"""Grid A*: known costs, typed failures, Moving AI conformance (exact costs and valid paths
+on random grids: property_tests/test_invariants_planning.py)."""
 
 from __future__ import annotations
 
@@ -6,56 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from hetnav.bench.planning import random_grid
 from hetnav.errors import GoalOccupied, NoPathFound, OutOfBounds, PlanningTimeout, StartOccupied
-from hetnav.planning.astar import SQRT2, astar, dijkstra_costs, path_cost, validate_path
+from hetnav.planning.astar import SQRT2, astar, validate_path
 from hetnav.planning.movingai import read_movingai_map, read_scenarios
 
 MOVINGAI = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "movingai"
 #: problems checked per map in CI (all of a map that has fewer)
 SAMPLE_PER_MAP = 200
-
-
-@st.composite
-def grid_problem(draw):
-    h = draw(st.integers(1, 14))
-    w = draw(st.integers(1, 14))
-    density = draw(st.floats(0.0, 0.5))
-    seed = draw(st.integers(0, 2**32 - 1))
-    rng = np.random.default_rng(seed)
-    free = rng.random((h, w)) >= density
-    cells = np.argwhere(free)
-    if len(cells) == 0:
-        free[0, 0] = True
-        cells = np.argwhere(free)
-    s = cells[rng.integers(len(cells))]
-    g = cells[rng.integers(len(cells))]
-    return free, (int(s[1]), int(s[0])), (int(g[1]), int(g[0])), rng
-
-
-@settings(max_examples=150, deadline=None)
-@given(grid_problem(), st.sampled_from([4, 8]), st.booleans())
-def test_cost_equals_dijkstra_and_path_is_valid(problem, connectivity, weighted):
-    free, s, g, rng = problem
-    cost = 1.0 + 3.0 * rng.random(free.shape) if weighted else None
-    free_before = free.copy()
-    cost_before = None if cost is None else cost.copy()
-    ref = dijkstra_costs(free, s, connectivity=connectivity, cell_cost=cost)[g[1], g[0]]
-    if not np.isfinite(ref):
-        with pytest.raises(NoPathFound):
-            astar(free, s, g, connectivity=connectivity, cell_cost=cost)
-        return
-    r = astar(free, s, g, connectivity=connectivity, cell_cost=cost)
-    assert r.cost == pytest.approx(ref, abs=1e-9)
-    assert validate_path(free, r.cells, connectivity=connectivity) is None
-    assert tuple(r.cells[0]) == s and tuple(r.cells[-1]) == g
-    assert path_cost(r.cells, cost) == pytest.approx(r.cost, abs=1e-9)
-    np.testing.assert_array_equal(free, free_before)  # inputs not modified
-    if cost is not None:
-        np.testing.assert_array_equal(cost, cost_before)
 
 
 def test_no_corner_cutting():

@@ -1,4 +1,5 @@
-"""Voronoi roadmap: skeleton in free space, connectivity, complete planning, clearance."""
+"""Voronoi roadmap: complete planning, clearance, fallbacks (skeleton in free space and
+connectivity: property_tests/test_invariants_planning.py)."""
 
 from __future__ import annotations
 
@@ -35,52 +36,9 @@ def rect_maps(draw):
     return OccupancyGrid.from_occupancy(occ, RES, Pose2D(1.0, -2.0, 0.0)), rng
 
 
-def _has_pinch(free: np.ndarray) -> bool:
-    """Two free cells touching only at a corner, both other cells blocked: 8-connected for
-    skeletonize, not connected for a robot that may not cut corners."""
-    a, b, c, d = free[:-1, :-1], free[:-1, 1:], free[1:, :-1], free[1:, 1:]
-    return bool(((a & d & ~b & ~c) | (b & c & ~a & ~d)).any())
-
-
 def _components(free: np.ndarray) -> np.ndarray:
     # grid A* never cuts a corner, so its free space connects 4-wise
     return ndimage.label(free)[0]
-
-
-@settings(max_examples=60, deadline=None)
-@given(rect_maps())
-def test_skeleton_in_free_space_and_graph_matches_components(case):
-    grid, _ = case
-    before = grid.log_odds.copy()
-    rm = build_roadmap(grid, CFG)
-    np.testing.assert_array_equal(grid.log_odds, before)
-    assert not (rm.skeleton & ~rm.free).any()
-    labels = _components(rm.free)
-    r = rm.roadmap
-    assume(not _has_pinch(rm.free))
-    assert not rm.pinched.any()
-    # every free component holds skeleton, and its nodes form one graph component
-    parent = list(range(len(r.nodes)))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for a, b in r.edges:
-        parent[find(int(a))] = find(int(b))
-    node_cells = grid.world_to_cell(r.nodes)
-    node_comp = labels[node_cells[:, 1], node_cells[:, 0]] if len(r.nodes) else np.empty(0)
-    for comp in range(1, labels.max() + 1):
-        assert rm.skeleton[labels == comp].any(), f"component {comp} has no skeleton"
-        ids = np.nonzero(node_comp == comp)[0]
-        assert len({find(int(i)) for i in ids}) <= 1, f"component {comp} is split"
-    # edges: weights are the length of their points, clearance their minimum
-    for k, pts in enumerate(r.edge_points):
-        assert r.weights[k] == pytest.approx(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-        ij = grid.world_to_cell(pts)
-        assert r.clearance[k] == pytest.approx(rm.distance_m[ij[:, 1], ij[:, 0]].min())
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])

@@ -1,0 +1,176 @@
+"""Error versus distance: the paper's claim as properties a stack can be held to.
+
+Each example is a drawn obstacle placement (kind, size, height band, distance 0.8-6 m, bearing
+inside the camera's view, yaw, texture) in one of the fusion evaluation's worlds, perceived
+for three frames with the robot standing still and fused
+(:func:`hetnav.fusion.placement.measure`), with three perception stacks:
+
+* ``ground_truth``: ground-truth labels and depth;
+* ``noise_model``: ground-truth labels, the calibrated depth-noise model;
+* ``trained``: the shipped segmentation and Monodepth nets.
+
+Ranges are of the obstacle's near surface at the scan plane, on the beams that fall on it
+(:mod:`hetnav.fusion.evaluate`). A failing example prints the ``hetnav eval placement``
+command that reruns it alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, assume, given, note, settings
+from hypothesis import strategies as st
+from scipy.stats import spearmanr
+
+from hetnav.config import LidarConfig
+from hetnav.fusion.placement import measure
+from property_tests.strategies import placements
+
+#: (depth source, segmentation)
+STACKS = {
+    "ground_truth": ("ground_truth", "ground_truth"),
+    "noise_model": ("noise_model", "ground_truth"),
+    "trained": ("trained", "trained"),
+}
+#: fused range error bound [m] (issue: 0.03 m at every distance up to 6 m)
+FUSED_BOUND_M = 0.03
+#: how much worse than camera-only a fused estimate may be [m]: three of the LiDAR's sigmas
+#: (1 cm), what the nearest of a few dozen noisy beams can be off by where the camera's depth
+#: is exact (ground truth)
+FUSED_VS_CAMERA_TOL_M = 3 * LidarConfig().sigma_m
+#: camera-only error bins [m] and how far a bin's mean may fall below the nearer bin's
+BINS_M = ((0.8, 2.4), (2.4, 4.2), (4.2, 6.0))
+PER_BIN = 4
+CAMERA_DROP_TOL_M = 0.02
+
+SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
+
+
+def examples(fraction: float) -> int:
+    """A share of the profile's examples (each example here renders and fuses a scene)."""
+    return max(2, int(settings.default.max_examples * fraction))
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """The nets on one thread, as in every suite worker (and fast on a shared machine)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _measure(pl, stack: str, seed: int = 0) -> dict:
+    source, seg = STACKS[stack]
+    note(f"reproduce: {pl.command(source, segmentation=seg, seed=seed)}")
+    return measure(pl, source, segmentation=seg, seed=seed)
+
+
+@pytest.mark.parametrize(
+    "stack",
+    [
+        "ground_truth",
+        "noise_model",
+        pytest.param(
+            "trained",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="issue 7: the shipped Monodepth's error is erratic, not growing with "
+                "distance (2.6 m off at 1 m beside 0.05 m at 5 m in one batch); abs rel 0.345",
+            ),
+        ),
+    ],
+)
+@settings(
+    max_examples=examples(0.06),
+    suppress_health_check=SLOW,
+    # an example is nine scenes: shrinking one would take longer than CI has; the failing
+    # batch prints every placement's command instead
+    phases=(Phase.explicit, Phase.reuse, Phase.generate),
+)
+@given(data=st.data())
+def test_camera_only_error_does_not_shrink_with_distance(stack, data):
+    """Over placements spread across 0.8-6 m, the binned mean camera-only range error is
+    non-decreasing (each bin at most ``CAMERA_DROP_TOL_M`` below the nearer one) and, for
+    the learned and modelled depth, its rank correlation with distance is positive. (With
+    ground-truth depth the error is the 4 cm gridding's alone, flat with distance: only the
+    first half applies.)"""
+    dist, err = [], []
+    for lo, hi in BINS_M:
+        for _ in range(PER_BIN):
+            pl = data.draw(placements(distance=(lo, hi)), label=f"placement {lo}-{hi} m")
+            seed = data.draw(st.integers(0, 2**16), label="its seed")  # its own depth noise
+            s = _measure(pl, stack, seed)
+            if s["resolvable"] and math.isfinite(s["camera_err_m"]):
+                dist.append(s["distance_m"])
+                err.append(s["camera_err_m"])
+    dist, err = np.asarray(dist), np.asarray(err)
+    means = [err[(dist >= lo) & (dist < hi + 1e-9)] for lo, hi in BINS_M]
+    assume(all(len(m) >= 2 for m in means))
+    means = [float(m.mean()) for m in means]
+    note(f"binned camera-only error {means}, errors {err.round(3).tolist()}")
+    for near, far in zip(means, means[1:], strict=False):
+        assert far >= near - CAMERA_DROP_TOL_M, f"camera error shrank with distance: {means}"
+    if stack != "ground_truth":
+        rho = spearmanr(dist, err).statistic
+        assert rho > 0, f"rank correlation of camera error with distance {rho:.2f} <= 0"
+
+
+@pytest.mark.parametrize("stack", list(STACKS))
+@settings(max_examples=examples(0.3), suppress_health_check=SLOW)
+@given(pl=placements(relation="crosses"), seed=st.integers(0, 2**16))
+def test_fused_error_is_bounded_and_never_worse_than_the_camera(stack, pl, seed):
+    """For an obstacle the scan plane crosses (two beams or more on it), the fused range error
+    is at most ``FUSED_BOUND_M`` whatever the distance, and never more than
+    ``FUSED_VS_CAMERA_TOL_M`` above the camera's."""
+    s = _measure(pl, stack, seed)
+    assume(s["resolvable"])
+    note(
+        f"errors: camera {s['camera_err_m']:.4f}, lidar {s['lidar_err_m']:.4f}, "
+        f"fused {s['fused_err_m']:.4f} m at {s['gt_near_m']:.2f} m"
+    )
+    assert math.isfinite(s["fused_err_m"]), "no fused estimate on the obstacle's beams"
+    assert s["fused_err_m"] <= FUSED_BOUND_M
+    if math.isfinite(s["camera_err_m"]):
+        assert s["fused_err_m"] <= s["camera_err_m"] + FUSED_VS_CAMERA_TOL_M
+
+
+@pytest.mark.parametrize("stack", list(STACKS))
+@settings(max_examples=examples(0.2), suppress_health_check=SLOW)
+@given(
+    pl=st.one_of(placements(relation="below"), placements(relation="above")),
+    seed=st.integers(0, 2**16),
+)
+def test_obstacles_off_the_scan_plane_are_the_cameras_alone(stack, pl, seed):
+    """An obstacle entirely below or above the scan plane that the camera sees: its fused
+    track is camera-only, equal to the camera-only tracker's estimate with the camera's
+    covariance; the LiDAR-only tracker reports nothing on it."""
+    s = _measure(pl, stack, seed)
+    assert not s["in_plane"]
+    assert not s["lidar_track_on_body"], "LiDAR-only reported an obstacle off its plane"
+    assume(s["camera_detected"])
+    assert s["fused_camera_only"]
+    assert s["fused_equals_camera_only"], (
+        f"fused sigma {s['fused_sigma_m']:.4f} vs camera-only {s['camera_only_sigma_m']:.4f}"
+    )
+
+
+@pytest.mark.parametrize("stack", list(STACKS))
+@settings(max_examples=examples(0.2), suppress_health_check=SLOW)
+@given(
+    pl=st.one_of(
+        placements(relation="crosses", distance=(0.8, 2.0)),
+        placements(relation="below", distance=(0.8, 2.0)),
+        placements(relation="above", distance=(0.8, 2.0)).filter(lambda p: p.dims[3] < 0.6),
+    ),
+    seed=st.integers(0, 2**16),
+)
+def test_fusion_detects_every_band_obstacle_within_two_metres(stack, pl, seed):
+    """An obstacle reaching into the robot's height band (0-0.6 m), within 2 m and in the
+    camera's view, is always detected by the fused stack."""
+    s = _measure(pl, stack, seed)
+    assert s["fused_detected"], "fusion did not detect an obstacle in its band within 2 m"
