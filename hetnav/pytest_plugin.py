@@ -142,9 +142,9 @@ class EpisodeRecorder:
                 for d in lines
             ],
         }
-        tmp = self.out / ".suite.json.tmp"
-        tmp.write_text(json.dumps(suite, indent=1) + "\n", encoding="utf-8")
-        tmp.replace(self.out / "suite.json")
+        from hetnav.fileio import atomic_write
+
+        atomic_write(self.out / "suite.json", json.dumps(suite, indent=1) + "\n")
         return write_report(self.out)
 
 

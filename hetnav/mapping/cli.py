@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -35,11 +34,9 @@ def _out_yaml(text: str) -> Path:
 
 def _write_json(path: str | None, figures: dict[str, Any]) -> None:
     if path:
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(f".{p.name}.tmp")
-        tmp.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n", encoding="utf-8")
-        tmp.replace(p)
+        from hetnav.fileio import atomic_json
+
+        atomic_json(path, figures)
 
 
 def _slam_config(args: argparse.Namespace, base):

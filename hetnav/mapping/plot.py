@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hetnav.fileio import atomic_path
 from hetnav.types import OccupancyGrid
 
 __all__ = ["save_map_png"]
@@ -61,9 +62,8 @@ def save_map_png(
         if title:
             ax.set_title(title, fontsize=9)
         fig.tight_layout()
-        tmp = p.with_name(f".{p.stem}.tmp.png")
-        fig.savefig(tmp, dpi=dpi)
-        tmp.replace(p)
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
     finally:
         plt.close(fig)
     return p

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -165,10 +164,9 @@ def write_baseline(name: str, figures: dict, configs, path: Path) -> None:
             if f"episodes_{c}" in figures
         },
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(_jsonable(base), indent=1, sort_keys=True) + "\n", "utf-8")
-    tmp.replace(path)
+    from hetnav.fileio import atomic_json
+
+    atomic_json(path, _jsonable(base))
 
 
 def _fusion_eval(suite, out: Path, *, quiet: bool) -> None:

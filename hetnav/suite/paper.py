@@ -110,7 +110,6 @@ def run_fusion_eval(
     for kind in ("person", "chair"):
         plot_clouds(rep, out / f"clouds_{kind}.png", kind=kind)
     target = out / "fusion_eval.json"
-    tmp = target.with_name(f".{target.name}.tmp")
-    tmp.write_text(json.dumps(doc, allow_nan=True) + "\n", encoding="utf-8")
-    tmp.replace(target)
-    return target
+    from hetnav.fileio import atomic_write
+
+    return atomic_write(target, json.dumps(doc, allow_nan=True) + "\n")
