@@ -283,6 +283,15 @@ def _workers(pid: int) -> list[int]:
     return sorted(out)
 
 
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a zombie waiting to be reaped does not)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in status
+
+
 @pytest.fixture(scope="module")
 def bigger(tmp_path_factory) -> tuple[Path, dict]:
     """The tiny suite with four repetitions (8 episodes), run once uninterrupted."""
@@ -315,16 +324,18 @@ def test_random_interruptions_of_the_main_process_and_workers_lose_nothing(bigge
     for rnd in range(len(plan) + 2):
         args = ["suite", str(path), "--out", str(out), "--quiet", "--workers", "2"]
         proc = _start(args + (["--resume"] if rnd else []), err)
+        seen: set[int] = set()  # this run's workers
         while proc.poll() is None:
             try:
                 proc.wait(timeout=float(rng.uniform(0.3, 4.0)))
                 break
             except subprocess.TimeoutExpired:
                 pass
+            workers = _workers(proc.pid)
+            seen.update(workers)
             if len(events) == len(plan):
                 continue  # every interruption made: let this run finish
             who, sig = plan[len(events)]
-            workers = _workers(proc.pid)
             if who == "worker":
                 if not workers:
                     continue  # none started (yet): try at the next moment
@@ -340,7 +351,10 @@ def test_random_interruptions_of_the_main_process_and_workers_lose_nothing(bigge
                 proc.wait(timeout=120)
         note = f"run {rnd}, events {events}: {err.read_text()[-400:]}"
         assert proc.returncode in (0, 130, -signal.SIGKILL), note
-        assert not _workers(proc.pid)  # no orphan runs on
+        deadline = time.monotonic() + 2  # they die with the main process, at once
+        while any(_alive(w) for w in seen) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [w for w in seen if _alive(w)], f"orphaned workers run on: {note}"
         if proc.returncode == 0:
             break
     else:
