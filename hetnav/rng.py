@@ -15,6 +15,7 @@ import numpy as np
 __all__ = ["STREAMS", "make_rng", "stream", "streams"]
 
 #: The streams an episode uses. Their order does not matter: each is keyed by its name.
+#: Injected faults draw from their own (:data:`hetnav.faults.FAULT_STREAMS`), only when on.
 STREAMS = ("world", "sensor_noise", "motion_noise", "particles", "perception")
 
 
