@@ -242,7 +242,7 @@ def _start(args: list[str], err: Path) -> subprocess.Popen:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_interrupting_and_resuming_loses_and_duplicates_nothing(reference, tmp_path, sig):
     path, want = reference
     out = tmp_path / f"sig{int(sig)}"
@@ -258,7 +258,7 @@ def test_interrupting_and_resuming_loses_and_duplicates_nothing(reference, tmp_p
         time.sleep(0.05)
     proc.send_signal(sig)
     proc.wait(timeout=120)
-    if sig == signal.SIGINT:
+    if sig != signal.SIGKILL:  # SIGTERM stops a run as SIGINT does
         assert proc.returncode == 130 and "--resume" in err.read_text()
     n_before = len(read_results(res)[0])
     assert 1 <= n_before <= 4
