@@ -105,6 +105,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames", type=int, default=FRAMES, help="frames fused")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1, as the property tests and suite workers run)",
+    )
 
 
 def placement_from_args(args: argparse.Namespace) -> Placement:
@@ -136,6 +142,8 @@ def placement_from_args(args: argparse.Namespace) -> Placement:
         )
     if args.frames < 1:
         raise UsageError(f"--frames must be >= 1, got {args.frames}")
+    if args.threads < 1:
+        raise UsageError(f"--threads must be >= 1, got {args.threads}")
     return Placement(
         args.world, args.kind, args.distance, args.lateral, args.yaw, size, args.texture_seed
     )
@@ -165,15 +173,22 @@ FLAGS = (
 
 
 def run(args: argparse.Namespace) -> BenchResult:
+    import torch
+
     pl = placement_from_args(args)
-    s = measure(
-        pl,
-        args.source,
-        segmentation=args.segmentation,
-        seed=args.seed,
-        frames=args.frames,
-        worlds_dir=args.worlds,
-    )
+    before = torch.get_num_threads()
+    torch.set_num_threads(args.threads)  # the nets' outputs depend on it in the last bits
+    try:
+        s = measure(
+            pl,
+            args.source,
+            segmentation=args.segmentation,
+            seed=args.seed,
+            frames=args.frames,
+            worlds_dir=args.worlds,
+        )
+    finally:
+        torch.set_num_threads(before)
     res = BenchResult("placement")
     for key, label, unit in FIGURES:
         res.rows.append(Row(label, float(s[key]), unit))

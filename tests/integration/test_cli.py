@@ -153,3 +153,24 @@ def test_console_script_and_debug_flag(tmp_path):
         check=False,
     )
     assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+def test_eval_placement_reruns_one_placement_and_names_its_bad_arguments(tmp_path, cli):
+    """The command a failing error-versus-distance property prints."""
+    from hetnav.fusion.evaluate import Placement
+    from hetnav.fusion.placement import FIGURES, FLAGS, measure
+
+    pl = Placement("hall-5", "box", 2.0, 0.1, 0.3, (0.5, 0.5, 0.6, 0.0), 7)
+    cmd = pl.command("noise_model", seed=3).split()[1:]  # without the program's name
+    out = tmp_path / "p.json"
+    rc, text, _ = cli(*cmd, "--out", str(tmp_path), "--json", str(out))
+    assert rc == 0 and "fused range error" in text
+    got = json.loads(out.read_text())
+    want = measure(pl, "noise_model", seed=3)
+    assert set(got) >= {k for k, _, _ in FIGURES} | set(FLAGS)
+    assert got["fused_err_m"] == pytest.approx(want["fused_err_m"], abs=0, nan_ok=True)
+    assert got["fused_detected"] is True and got["in_plane"] is True
+    bad_args = (("--kind=sofa", "--kind"), ("--size=1,2", "--size"), ("--world=moon", "--world"))
+    for bad, what in bad_args:
+        rc, _, err = cli("eval", "placement", bad, "--out", str(tmp_path))
+        assert rc == 2 and what in err and err.count("\n") == 1
