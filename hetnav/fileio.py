@@ -19,7 +19,7 @@ from typing import Any
 
 from hetnav.errors import UsageError
 
-__all__ = ["atomic_json", "atomic_path", "atomic_write"]
+__all__ = ["atomic_json", "atomic_path", "atomic_write", "preflight"]
 
 
 @contextmanager
@@ -58,3 +58,16 @@ def atomic_json(path: str | Path, obj: Any, *, indent: int | None = 1) -> Path:
     """``obj`` as JSON (sorted keys, NaN allowed, a final newline), atomically."""
     text = json.dumps(obj, indent=indent, sort_keys=True, allow_nan=True) + "\n"
     return atomic_write(path, text)
+
+
+def preflight(*paths: Path) -> None:
+    """Fail at once, before any work, if a file could not be written at ``paths``."""
+    for path in paths:
+        folder = path if path.suffix == "" else path.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / f".hetnav-write-probe-{os.getpid()}"
+            probe.write_bytes(b"x")
+            probe.unlink()
+        except OSError as exc:
+            raise UsageError(f"{folder}: output folder is not writable: {exc.strerror}") from None

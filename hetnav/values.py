@@ -8,9 +8,11 @@ not finite. :func:`short_repr` keeps a huge value from making a huge error line.
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Iterable
 from typing import Any
 
-__all__ = ["is_finite_number", "short_repr"]
+__all__ = ["finite_mean", "is_finite_number", "short_repr"]
 
 
 def is_finite_number(v: Any) -> bool:
@@ -21,6 +23,13 @@ def is_finite_number(v: Any) -> bool:
         return math.isfinite(v)
     except OverflowError:
         return False
+
+
+def finite_mean(values: Iterable[Any], empty: Any = math.nan) -> Any:
+    """The mean of the finite numbers among ``values`` (None, NaN, inf and non-numbers left
+    out; numpy scalars count), or ``empty`` when there are none."""
+    vals = [float(v) for v in values if isinstance(v, numbers.Real) and is_finite_number(float(v))]
+    return sum(vals) / len(vals) if vals else empty
 
 
 def short_repr(v: Any, limit: int = 60) -> str:

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from hetnav.errors import UsageError
-from hetnav.fileio import atomic_write
+from hetnav.fileio import atomic_write, preflight  # noqa: F401 - preflight: re-exported
 
 __all__ = ["BenchResult", "Row", "emit", "machine_info", "preflight", "time_ms"]
 
@@ -135,16 +135,3 @@ def _jsonable(v: Any) -> Any:
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
-
-
-def preflight(*paths: Path) -> None:
-    """Fail at once, before any work, if a file could not be written at ``paths``."""
-    for path in paths:
-        folder = path if path.suffix == "" else path.parent
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            probe = folder / f".hetnav-write-probe-{os.getpid()}"
-            probe.write_bytes(b"x")
-            probe.unlink()
-        except OSError as exc:
-            raise UsageError(f"{folder}: output folder is not writable: {exc.strerror}") from None

@@ -39,7 +39,6 @@ import math
 import os
 import re
 from collections import Counter
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,7 +53,7 @@ from hetnav.errors import UsageError
 from hetnav.fileio import atomic_write
 from hetnav.metrics import WILSON_Z95, wilson_interval
 from hetnav.paths import PathEscape, resolve_inside
-from hetnav.values import is_finite_number
+from hetnav.values import finite_mean, is_finite_number
 
 __all__ = [
     "BASELINE_METRICS",
@@ -163,11 +162,6 @@ class ReportInputError(UsageError):
 def _finite(v: Any) -> float | None:
     """``v`` as a float, or None when it is missing, not a number, NaN or infinite."""
     return float(v) if is_finite_number(v) else None  # an int beyond a float's: None
-
-
-def _mean(values: Iterable[Any]) -> float | None:
-    vals = [f for f in (_finite(v) for v in values) if f is not None]
-    return sum(vals) / len(vals) if vals else None
 
 
 def _normal_interval(values: list[float], lo: float, hi: float) -> tuple[float, float] | None:
@@ -389,10 +383,10 @@ def summarize(rows: list[dict[str, Any]], errors: int = 0) -> dict[str, Any]:
         "collision": _rate(coll, n),
         "spl_mean": sum(spl_vals) / len(spl_vals) if spl_vals else None,
         "spl_ci": _normal_interval(spl_vals, 0.0, 1.0),
-        "barn_mean": _mean(r.get("barn_score") for r in rows),
-        "min_clearance_m": _mean(r.get("min_clearance_m") for r in rows),
+        "barn_mean": finite_mean((r.get("barn_score") for r in rows), None),
+        "min_clearance_m": finite_mean((r.get("min_clearance_m") for r in rows), None),
         "detection": _rate(seen, len(in_band)) if in_band else None,
-        "obstacle_error_m": _mean(r.get("obstacle_error_m") for r in rows),
+        "obstacle_error_m": finite_mean((r.get("obstacle_error_m") for r in rows), None),
         "replans_mean": sum(replans) / n if n else None,
         "replans_total": sum(replans),
         "outcomes": [(o, counts[o]) for o in order],

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from hetnav.errors import UsageError
+from hetnav.values import finite_mean
 
 __all__ = ["register", "suite_figures"]
 
@@ -108,8 +109,7 @@ def suite_figures(results: list[dict[str, Any]], configs: tuple[str, ...]):
     for c in configs:
         rs = [r for r in ok if r["config"] == c]
         for key in ("min_clearance_m", "obstacle_error_m", "replans"):
-            vals = [float(r[key]) for r in rs if r.get(key) is not None and r[key] == r[key]]
-            res.figures[f"{key}_mean_{c}"] = sum(vals) / len(vals) if vals else None
+            res.figures[f"{key}_mean_{c}"] = finite_mean((r.get(key) for r in rs), None)
     return res
 
 

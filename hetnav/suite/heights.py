@@ -20,11 +20,10 @@ localization error (:mod:`hetnav.metrics`), the rates with Wilson 95 % intervals
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from hetnav.values import finite_mean
 
 __all__ = ["height_bins", "plot_heights", "relation"]
 
@@ -38,11 +37,6 @@ def relation(z_lo: float, z_hi: float, plane_m: float, robot_top_m: float) -> st
     if z_lo < robot_top_m:
         return "above_in_band"
     return "above_robot"
-
-
-def _mean(v: list[float]) -> float:
-    a = [x for x in v if x is not None and math.isfinite(x)]
-    return float(np.mean(a)) if a else math.nan
 
 
 def height_bins(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -84,8 +78,8 @@ def height_bins(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "collision_lo": c_lo,
                 "collision_hi": c_hi,
                 "success_rate": sum(bool(r["success"]) for r in rs) / len(rs),
-                "min_clearance_m": _mean([r.get("min_clearance_m") for r in rs]),
-                "obstacle_error_m": _mean([o.get("localization_error_m") for o in obs]),
+                "min_clearance_m": finite_mean([r.get("min_clearance_m") for r in rs]),
+                "obstacle_error_m": finite_mean([o.get("localization_error_m") for o in obs]),
             }
         )
     rows.sort(key=lambda r: (r["config"], r["kind"], r["z_lo_m"], r["z_hi_m"]))

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from hetnav.errors import UsageError
-from hetnav.fileio import atomic_json
+from hetnav.fileio import atomic_json, preflight
 from hetnav.suite.spec import EpisodeTask, Suite, WorldRef, log_name
 
 __all__ = ["SuiteRun", "read_results", "run_suite"]
@@ -140,13 +140,7 @@ def _check_room(out: Path, episodes: int) -> None:
     """Fail at once, before any work, when ``out`` is not writable or too full."""
     import shutil
 
-    probe = out / f".hetnav-write-probe-{os.getpid()}"
-    try:
-        with open(probe, "wb") as f:
-            f.write(b"x")
-        probe.unlink()
-    except OSError as exc:
-        raise UsageError(f"{out}: the output folder is not writable: {exc.strerror}") from None
+    preflight(out / RESULTS)  # its folder: out
     need = MB_MARGIN + MB_PER_EPISODE * episodes
     free = shutil.disk_usage(out).free / 1e6
     if free < need:
