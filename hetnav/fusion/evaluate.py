@@ -46,6 +46,7 @@ from hetnav.fusion.fuser import HeterogeneousFusion, virtual_scan
 from hetnav.fusion.measurements import StaticMapFilter, camera_objects
 from hetnav.perception.depth_noise import DepthNoiseModel
 from hetnav.types import Pose2D
+from hetnav.values import finite_mean
 from hetnav.worldgen.groundtruth import occupancy_grid
 from hetnav.worldgen.obstacles import obstacle_primitives
 from hetnav.worldgen.spec import Obstacle, WorldSpec
@@ -317,8 +318,8 @@ def run_placement(
         env.reset(seed=int(rng.integers(2**31)), options={"obstacles": [ob], "start": start})
         index = len(spec.obstacles)
         lidar = env.config.lidar
-        fused = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
-        lidar_only = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
+        fused = HeterogeneousFusion(fcfg, lidar, sigma_fn, static, plane_points=True)
+        lidar_only = HeterogeneousFusion(fcfg, lidar, sigma_fn, static, plane_points=True)
         camera_only = HeterogeneousFusion(fcfg, lidar, sigma_fn, static)
         t_frame = []
         for k in range(frames):
@@ -422,11 +423,6 @@ def run_placement(
     }
 
 
-def _nanmean(v) -> float:
-    a = np.asarray([x for x in v if np.isfinite(x)], dtype=np.float64)
-    return float(a.mean()) if len(a) else math.nan
-
-
 def _bins(samples: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for d in sorted({s["distance_m"] for s in samples}):
@@ -434,9 +430,9 @@ def _bins(samples: list[dict[str, Any]]) -> list[dict[str, Any]]:
         out.append(
             {
                 "distance_m": d,
-                "camera_err_m": _nanmean(s["camera_err_m"] for s in at),
-                "lidar_err_m": _nanmean(s["lidar_err_m"] for s in at),
-                "fused_err_m": _nanmean(s["fused_err_m"] for s in at),
+                "camera_err_m": finite_mean(s["camera_err_m"] for s in at),
+                "lidar_err_m": finite_mean(s["lidar_err_m"] for s in at),
+                "fused_err_m": finite_mean(s["fused_err_m"] for s in at),
                 "n": len(at),
                 "fused_n": int(sum(np.isfinite(s["fused_err_m"]) for s in at)),
             }
@@ -452,18 +448,18 @@ def _summarise(samples: list[dict[str, Any]]) -> dict[str, Any]:
     thin = [s for s in samples if s["in_plane"] and not s["resolvable"]]
     bins = _bins(solid)
     beyond = [s for s in solid if s["distance_m"] > 3.0]
-    cam_b = _nanmean(s["camera_err_m"] for s in beyond)
-    fus_b = _nanmean(s["fused_err_m"] for s in beyond)
+    cam_b = finite_mean(s["camera_err_m"] for s in beyond)
+    fus_b = finite_mean(s["fused_err_m"] for s in beyond)
     supported = [s for s in samples if s["fused_lidar_support"]]
     return {
         "fused_range_error_max_m": max(
             (b["fused_err_m"] for b in bins if np.isfinite(b["fused_err_m"])), default=math.nan
         ),
         "camera_to_fused_error_ratio_beyond_3m": cam_b / fus_b if fus_b > 0 else math.nan,
-        "chamfer_mean_m": _nanmean(s["chamfer_fused_m"] for s in supported),
-        "chamfer_all_mean_m": _nanmean(s["chamfer_fused_m"] for s in samples),
-        "chamfer_camera_mean_m": _nanmean(s["chamfer_camera_m"] for s in samples),
-        "frame_ms_mean": _nanmean(s["frame_ms"] for s in samples),
+        "chamfer_mean_m": finite_mean(s["chamfer_fused_m"] for s in supported),
+        "chamfer_all_mean_m": finite_mean(s["chamfer_fused_m"] for s in samples),
+        "chamfer_camera_mean_m": finite_mean(s["chamfer_camera_m"] for s in samples),
+        "frame_ms_mean": finite_mean(s["frame_ms"] for s in samples),
         "bins": bins,
         "thin_bins": _bins(thin),
         "placements": len(samples),

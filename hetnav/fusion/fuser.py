@@ -83,6 +83,9 @@ CENTROID_SPREAD_M = 0.15
 CLAIM_RADIUS_M = 0.20
 #: depth of the first surface a camera bin keeps [m]
 FIRST_SURFACE_M = 0.06
+#: the plane points of a track when none are asked for (read-only, shared)
+_NO_PLANE = np.zeros((0, 3))
+_NO_PLANE.flags.writeable = False
 #: height layer about the scan plane a camera bin keeps [m] (one grid cell)
 PLANE_LAYER_M = 0.04
 
@@ -245,7 +248,8 @@ class FusedTrack:
     footprint : (M, 2) world points inside the robot's body band, for the costmap
     plane_points : (K, 3) what the track knows about the scan plane: the scan points it
         claimed (at the plane's height) and the corrected cloud's points in the ROI on the
-        beams that did not return from it (where a beam did, it measured the surface)
+        beams that did not return from it (where a beam did, it measured the surface);
+        filled only by a tracker built with ``plane_points=True``
     hits : frames that have updated the track so far
     """
 
@@ -284,6 +288,8 @@ class HeterogeneousFusion:
     lidar : LidarConfig (mounting and beam angles: camera clouds are binned on its beams)
     camera_sigma : range [m] -> camera range sigma [m] (the depth source's error curve)
     static : optional filter of scan points explained by the static map
+    plane_points : fill :attr:`FusedTrack.plane_points` (the fusion evaluation reads them;
+        the closed loop does not, and leaves them empty)
     """
 
     def __init__(
@@ -294,8 +300,10 @@ class HeterogeneousFusion:
         static: StaticMapFilter | None = None,
         *,
         camera_fov_rad: float = math.radians(90.0),
+        plane_points: bool = False,
     ) -> None:
         self.config = config
+        self.want_plane_points = plane_points
         self.lidar = lidar
         self.T_base_lidar = lidar.T_base_lidar
         self.camera_sigma = camera_sigma
@@ -614,15 +622,9 @@ class HeterogeneousFusion:
                 keep.append(t)
         self.tracks = keep
 
-    def _output(self, t: _Track, origin: np.ndarray, heading: float) -> FusedTrack:
-        lo, hi = self.config.body_band_m
-        parts = []
-        if t.cloud is not None:
-            m = (t.cloud[:, 2] >= lo) & (t.cloud[:, 2] <= hi)
-            parts.append(t.cloud[m, :2])
-        if t.lidar_points is not None:
-            parts.append(t.lidar_points)
-        fp = np.concatenate(parts) if parts else np.zeros((0, 2))
+    def _plane_points(self, t: _Track, origin: np.ndarray, heading: float) -> np.ndarray:
+        """``(K, 3)``: the scan points the track claimed (at the plane's height) and its
+        cloud's points in the ROI on the beams that did not return from it."""
         plane = []
         h = self.lidar.height_m
         lp = t.lidar_points if t.lidar_points is not None else np.zeros((0, 2))
@@ -640,5 +642,16 @@ class HeterogeneousFusion:
                 plane.append(t.cloud[m])
         if len(lp):
             plane.append(np.column_stack([lp, np.full(len(lp), h)]))
-        pp = np.concatenate(plane) if plane else np.zeros((0, 3))
+        return np.concatenate(plane) if plane else _NO_PLANE
+
+    def _output(self, t: _Track, origin: np.ndarray, heading: float) -> FusedTrack:
+        lo, hi = self.config.body_band_m
+        parts = []
+        if t.cloud is not None:
+            m = (t.cloud[:, 2] >= lo) & (t.cloud[:, 2] <= hi)
+            parts.append(t.cloud[m, :2])
+        if t.lidar_points is not None:
+            parts.append(t.lidar_points)
+        fp = np.concatenate(parts) if parts else np.zeros((0, 2))
+        pp = self._plane_points(t, origin, heading) if self.want_plane_points else _NO_PLANE
         return FusedTrack(t.id, t.ekf.xy, t.ekf.P, t.lidar, t.camera, t.cloud, fp, pp, t.hits)

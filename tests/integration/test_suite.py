@@ -373,8 +373,6 @@ def test_random_interruptions_of_the_main_process_and_workers_lose_nothing(bigge
 def test_sigint_to_a_worker_is_left_to_the_main_process(tmp_path):
     """Workers ignore SIGINT (a Ctrl-C reaches the whole process group; the main process
     stops them)."""
-    from hetnav.suite.runner import _worker_init
-
     code = (
         "import os, signal, time, sys\n"
         "from hetnav.suite.runner import _worker_init\n"
@@ -383,7 +381,6 @@ def test_sigint_to_a_worker_is_left_to_the_main_process(tmp_path):
         "time.sleep(0.2)\n"
         "print('alive')\n"
     )
-    assert callable(_worker_init)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == "alive", r.stderr
 
