@@ -40,6 +40,9 @@ def cast(
     nearest of ``segments (S, 4)``; ``inf`` where nothing is within ``range_max``."""
     seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
     o = np.asarray(origin, dtype=np.float64).reshape(2)
+    angles = np.asarray(angles, dtype=np.float64).reshape(-1)
+    if len(seg) == 0:  # nothing to hit
+        return np.full(angles.shape, np.inf)
     d = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (B, 2)
     p = seg[:, :2] - o  # (S, 2)
     e = seg[:, 2:] - seg[:, :2]  # (S, 2)

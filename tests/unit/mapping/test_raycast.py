@@ -177,3 +177,12 @@ def test_input_scan_and_pose_are_not_modified() -> None:
     integrate_scan(g, scan, pose, MODEL)
     np.testing.assert_array_equal(scan.ranges, before)
     np.testing.assert_array_equal(pose, [0.1, 0.2, 0.3])
+
+
+def test_synthetic_scans_of_an_empty_world_see_nothing():
+    from hetnav.mapping.synthetic import cast
+
+    r = cast(np.zeros((0, 4)), np.zeros(2), np.linspace(-np.pi, np.pi, 7), 12.0)
+    assert r.shape == (7,) and np.all(np.isinf(r))
+    scan = scan_at(np.zeros((0, 4)), np.zeros(3), beams=9)
+    assert len(scan.ranges) == 9
