@@ -578,11 +578,15 @@ class DepthTrainConfig:
     Per scale ``s`` (0 = full resolution .. 3) and view: appearance matching
     ``ssim_weight * (1 - SSIM) / 2 + (1 - ssim_weight) * L1`` with a 3x3 SSIM, edge-aware
     disparity smoothness weighted ``smooth_weight / 2**s``, left-right disparity consistency
-    weighted ``lr_weight``. Ground-truth depth is never read.
+    weighted ``lr_weight``. ``full_res``: Monodepth2's variant, every scale's disparity
+    upsampled to the input size for the appearance and consistency terms. ``depth_hints``:
+    semi-global matching of each training pair offers a proxy disparity that pulls a pixel
+    (``hint_weight * log(1 + |d - hint|)``, pixels) only where it reconstructs the view better
+    than the prediction (Watson et al. 2019). Ground-truth depth is never read.
     """
 
     model: DepthModelConfig = field(default_factory=DepthModelConfig)
-    steps: int = 5000  # about 45 min at 256x128 on one shared CPU core (bf16)
+    steps: int = 3500  # about 60 min at 256x128 on one CPU core (fp32, no bf16 on this CPU)
     batch_size: int = 8
     lr: float = 1e-3  # Adam, warm-up then cosine decay
     weight_decay: float = 0.0
@@ -591,6 +595,12 @@ class DepthTrainConfig:
     smooth_weight: float = 0.1
     lr_weight: float = 1.0
     scales: int = 4
+    # Monodepth2's multi-scale loss: every scale's disparity upsampled to the input size
+    # (off: half again the time per step, which the 90-minute budget cannot afford)
+    full_res: bool = False
+    # Depth Hints (Watson et al. 2019): semi-global matching of the training pairs as a proxy
+    depth_hints: bool = True
+    hint_weight: float = 1.0
     colour_jitter: float = 0.2  # brightness/contrast/per-channel gain, the same on both views
     hflip: bool = True  # swap and mirror the pair (Godard's flip augmentation)
     bf16: bool = True  # autocast to bfloat16 where the CPU has native support (AMX/AVX-512)
@@ -610,7 +620,7 @@ class DepthTrainConfig:
         _positive("lr", self.lr)
         if not 0.0 <= self.ssim_weight <= 1.0:
             raise ValueError(f"ssim_weight: must be in [0, 1], got {self.ssim_weight}")
-        for f in ("weight_decay", "smooth_weight", "lr_weight", "colour_jitter"):
+        for f in ("weight_decay", "smooth_weight", "lr_weight", "hint_weight", "colour_jitter"):
             _nonneg(f, getattr(self, f))
         if self.warmup_steps < 0:
             raise ValueError(f"warmup_steps: must be >= 0, got {self.warmup_steps}")

@@ -158,6 +158,10 @@ class DepthModel:
         self.error_bins: list[dict[str, Any]] = list(checkpoint.get("val_error_bins") or [])
         self._noise = None
         self.source = source
+        #: Monodepth's mirrored-image post-processing in :meth:`disparity`: on where the
+        #: weights were calibrated with it (all weights from ``hetnav train depth`` since it
+        #: exists), off for older ones, whose Eq. 4 fit and error curve were measured without
+        self.post_process = bool(self.calibration.get("post_process", False))
 
     @classmethod
     def load(cls, path: str | Path | None = None, *, fuse: bool = True) -> DepthModel:
@@ -184,20 +188,32 @@ class DepthModel:
             return np.stack([area_downsample(im, f) for im in rgb])
         return np.stack([cv2.resize(im, (w_in, h_in), interpolation=cv2.INTER_AREA) for im in rgb])
 
-    def disparity(self, rgb: np.ndarray) -> np.ndarray:
+    def disparity(self, rgb: np.ndarray, *, post_process: bool | None = None) -> np.ndarray:
         """Left-view disparity ``(N, h, w) float32`` (fraction of width) at the input size of
-        images ``rgb (N, H, W, 3) uint8`` of any size."""
+        images ``rgb (N, H, W, 3) uint8`` of any size.
+
+        ``post_process`` (default :attr:`post_process`): Monodepth's post-processing (Godard
+        et al. 2017, Sect. 4): the net also sees the mirrored image, and the two predictions
+        are blended, the mirrored one alone in the leftmost 5 % of the width (where the left
+        view sees what the right camera does not, and the plain prediction is unreliable),
+        the plain one alone in the rightmost 5 %, their mean in between; one batch of 2N."""
         import torch
 
         x = _check_batch(rgb)
         x = self._net_input(x)
+        pp = self.post_process if post_process is None else post_process
+        if pp:
+            x = np.concatenate([x, x[:, :, ::-1]])
         with torch.inference_mode():
             t = torch.from_numpy(np.ascontiguousarray(x)).to(torch.float32) / 255.0
             t = ((t.permute(0, 3, 1, 2) - self._mean) / self._std).contiguous(
                 memory_format=torch.channels_last
             )
-            d = self.model(t)[0][:, 0]
-            return np.ascontiguousarray(d.numpy(), dtype=np.float32)
+            d = self.model(t)[0][:, 0].numpy()
+        if pp:
+            n = len(d) // 2
+            d = _blend_mirrored(d[:n], d[n:, :, ::-1])
+        return np.ascontiguousarray(d, dtype=np.float32)
 
     def to_depth(self, disp: np.ndarray, conversion: str | None = None) -> np.ndarray:
         """Depth [m] of disparities ``disp`` (fractions of width) by ``conversion``
@@ -247,6 +263,17 @@ class DepthModel:
             bins = [b for b in self.error_bins if b.get("n", 0) > 0]
             self._noise = DepthNoiseModel.from_error_bins(bins) if bins else DepthNoiseModel()
         return self._noise.sigma_m(range_m)
+
+
+def _blend_mirrored(plain: np.ndarray, mirrored: np.ndarray) -> np.ndarray:
+    """Monodepth's post-processing blend of ``plain`` and ``mirrored`` (the prediction of the
+    mirrored image, mirrored back), ``(N, h, w)`` each; see :meth:`DepthModel.disparity`."""
+    w = plain.shape[-1]
+    x = (np.arange(w, dtype=np.float32) + 0.5) / w
+    left = 1.0 - np.clip(20.0 * (x - 0.05), 0.0, 1.0)  # 1 in the leftmost 5 %, 0 from 10 %
+    right = left[::-1]
+    mean = 0.5 * (plain + mirrored)
+    return right * plain + left * mirrored + (1.0 - left - right) * mean
 
 
 def _check_meta(blob: dict[str, Any], source: str) -> None:
@@ -316,6 +343,7 @@ def calibrate(
     from hetnav.types import Label
 
     model = DepthModel(blob, source)
+    model.post_process = True
     s = load_stereo(data_dir, split, truth=True, progress=progress)
     if len(s) == 0:
         raise ModelError(f"{data_dir}: the {split} split is empty; cannot fit Eq. 4")
@@ -343,6 +371,7 @@ def calibrate(
         "fit_split": split,
         "fit_pixels": int(dv.size),
         "fit_max_depth_m": FIT_MAX_DEPTH_M,
+        "post_process": True,
     }
     model.calibration = calib
     errs = {}

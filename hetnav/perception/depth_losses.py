@@ -21,7 +21,14 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-__all__ = ["edge_aware_smoothness", "monodepth_loss", "ssim", "warp_horizontal"]
+__all__ = [
+    "appearance_map",
+    "edge_aware_smoothness",
+    "hint_masks",
+    "monodepth_loss",
+    "ssim",
+    "warp_horizontal",
+]
 
 _C1 = 0.01**2
 _C2 = 0.03**2
@@ -56,9 +63,31 @@ def ssim(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return num / den
 
 
-def _appearance(img: torch.Tensor, est: torch.Tensor, alpha: float) -> torch.Tensor:
+def appearance_map(img: torch.Tensor, est: torch.Tensor, alpha: float) -> torch.Tensor:
+    """Per-pixel appearance error ``(N, 1, H, W)``: ``alpha * (1 - SSIM) / 2 + (1 - alpha) *
+    L1``, averaged over the channels."""
     dssim = torch.clamp((1.0 - ssim(img, est)) / 2.0, 0.0, 1.0)
-    return alpha * dssim.mean() + (1.0 - alpha) * (img - est).abs().mean()
+    return (alpha * dssim + (1.0 - alpha) * (img - est).abs()).mean(1, keepdim=True)
+
+
+def hint_masks(
+    disp: torch.Tensor,
+    hints: torch.Tensor,
+    left: torch.Tensor,
+    right: torch.Tensor,
+    alpha: float,
+) -> torch.Tensor:
+    """Where the hints are used (Depth Hints, Watson et al. 2019): ``(N, 2, H, W) bool``, per
+    view, the pixels whose proxy disparity (``hints``, NaN where none) reconstructs the view
+    better than the full-resolution prediction ``disp (N, 2, H, W)`` does."""
+    with torch.no_grad():
+        h0 = torch.nan_to_num(hints, nan=0.0)
+        masks = []
+        for c, (img, src, sign) in enumerate(((left, right, -1.0), (right, left, 1.0))):
+            err_d = appearance_map(img, warp_horizontal(src, sign * disp[:, c : c + 1]), alpha)
+            err_h = appearance_map(img, warp_horizontal(src, sign * h0[:, c : c + 1]), alpha)
+            masks.append(torch.isfinite(hints[:, c : c + 1]) & (err_h < err_d))
+        return torch.cat(masks, 1)
 
 
 def edge_aware_smoothness(disp: torch.Tensor, img: torch.Tensor) -> torch.Tensor:
@@ -79,23 +108,62 @@ def monodepth_loss(
     ssim_weight: float = 0.85,
     smooth_weight: float = 0.1,
     lr_weight: float = 1.0,
+    full_res: bool = False,
+    hints: torch.Tensor | None = None,
+    hint_weight: float = 1.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Godard's loss summed over the scales of ``disps`` (``d_s (N, 2, H/2**s, W/2**s)``,
-    channel 0 left, 1 right) for the pair ``left``, ``right (N, 3, H, W)`` in [0, 1]; the
-    images are area-downsampled to each scale. Returns the total and its parts."""
+    channel 0 left, 1 right) for the pair ``left``, ``right (N, 3, H, W)`` in [0, 1].
+    Returns the total and its parts.
+
+    ``full_res=False`` (Godard 2017): the images are area-downsampled to each scale and every
+    term is computed there. ``full_res=True`` (Monodepth2, Godard et al. 2019): each scale's
+    disparity is upsampled (bilinear) to the input size and the appearance and left-right
+    terms are computed at full resolution, so that the coarse scales are also driven by the
+    full-resolution image edges, which fills low-texture regions; the smoothness term stays
+    at the scale's own size, on the area-downsampled image.
+
+    ``hints (N, 2, H, W)``: proxy disparities of both views from a classical stereo matcher
+    (fractions of width, NaN where none), used as in Depth Hints (Watson et al. 2019): each
+    scale's disparity, upsampled to the input size, is pulled towards the hint,
+    ``hint_weight * log(1 + |d - hint| * W)`` (pixels), where the hint reconstructs the view
+    better than the full-resolution prediction does (:func:`hint_masks`; Depth Hints decides
+    per scale, one decision for all scales costs a quarter). The proxy comes from the stereo
+    pair itself, like the photometric loss; ground truth never enters."""
     total = torch.zeros((), dtype=torch.float32)
-    ap_sum = sm_sum = lr_sum = 0.0
+    ap_sum = sm_sum = lr_sum = hint_sum = 0.0
+    h, w = left.shape[-2:]
+    use = None
+    hints_0 = torch.nan_to_num(hints, nan=0.0) if hints is not None else None
     for s, d in enumerate(disps):
         d = d.float()
         if s == 0:
             il, ir = left, right
         else:
             il, ir = F.avg_pool2d(left, 2**s), F.avg_pool2d(right, 2**s)
+        sm = edge_aware_smoothness(d[:, :1], il) + edge_aware_smoothness(d[:, 1:2], ir)
+        if full_res and s > 0:
+            d = F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False)
+            il, ir = left, right
         dl, dr = d[:, :1], d[:, 1:2]
         left_est = warp_horizontal(ir, -dl)
         right_est = warp_horizontal(il, dr)
-        ap = _appearance(il, left_est, ssim_weight) + _appearance(ir, right_est, ssim_weight)
-        sm = edge_aware_smoothness(dl, il) + edge_aware_smoothness(dr, ir)
+        ap = (
+            appearance_map(il, left_est, ssim_weight).mean()
+            + appearance_map(ir, right_est, ssim_weight).mean()
+        )
+        if hints is not None:
+            if use is None:
+                use = hint_masks(disps[0].float(), hints, left, right, ssim_weight)
+            up = (
+                d
+                if d.shape[-2:] == (h, w)
+                else F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False)
+            )
+            # log(1 + |d - hint| in pixels), averaged over both views' pixels
+            hint = (torch.log1p((up - hints_0).abs() * w) * use).mean()
+            total = total + hint_weight * hint
+            hint_sum += float(hint.detach())
         lr = (dl - warp_horizontal(dr, -dl)).abs().mean() + (
             dr - warp_horizontal(dl, dr)
         ).abs().mean()
@@ -103,5 +171,11 @@ def monodepth_loss(
         ap_sum += float(ap.detach())
         sm_sum += float(sm.detach())
         lr_sum += float(lr.detach())
-    parts = {"total": float(total.detach()), "appearance": ap_sum, "smooth": sm_sum, "lr": lr_sum}
+    parts = {
+        "total": float(total.detach()),
+        "appearance": ap_sum,
+        "smooth": sm_sum,
+        "lr": lr_sum,
+        "hint": hint_sum,
+    }
     return total, parts

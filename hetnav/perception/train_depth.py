@@ -2,7 +2,12 @@
 
 Monodepth's recipe (Godard et al. 2017): the net sees the left image only and predicts left
 and right disparities at four scales; the loss (:mod:`hetnav.perception.depth_losses`)
-reconstructs each view from the other one. Ground-truth depth is never loaded here: the data
+reconstructs each view from the other one; with ``depth_hints`` (the default) it also offers
+each pixel the answer of a semi-global matcher run on the same pair
+(:mod:`hetnav.perception.depth_hints`, Watson et al. 2019), used only where that answer
+explains the pair better, which is how the net learns the large disparities of walls and
+obstacles within a metre that the photometric loss alone does not find from its small
+starting disparity. Ground-truth depth is never loaded here: the data
 is read with :func:`~hetnav.perception.stereo_data.load_stereo` without ``truth``. Only after
 training does :func:`hetnav.perception.depth.calibrate` fit the disparity-to-depth conversion
 (paper Eq. 4) against the ground truth of the validation split, a calibration of the output,
@@ -53,6 +58,7 @@ __all__ = ["DepthTrainData", "DepthTrainSummary", "build_net", "train_depth"]
 
 _KEY = 3  # generator key of the depth training (the segmentation stages use 1 and 2)
 VAL_PAIRS = 48
+_LOG_PARTS = ("total", "appearance", "smooth", "lr", "hint")
 
 
 def build_net(cfg) -> MonodepthNet:
@@ -106,12 +112,17 @@ class _Batches:
     """Deterministic batches: ``batch(step)`` depends only on the seed and ``step``; returns
     the net's normalised input and the pair in [0, 1], ``(N, 3, h, w)`` each."""
 
-    def __init__(self, data: DepthTrainData, cfg: DepthTrainConfig) -> None:
+    def __init__(
+        self, data: DepthTrainData, cfg: DepthTrainConfig, hints: np.ndarray | None = None
+    ) -> None:
         self.data = data
         self.cfg = cfg
+        self.hints = hints
         self.sampler = EpochSampler(len(data.left), cfg.batch_size, cfg.seed, _KEY)
 
-    def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def batch(
+        self, step: int
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         cfg = self.cfg
         b = cfg.batch_size
         idx = self.sampler.indices(step)
@@ -119,14 +130,20 @@ class _Batches:
         _, h, w, _ = self.data.left.shape
         ls = np.empty((b, h, w, 3), np.float32)
         rs = np.empty((b, h, w, 3), np.float32)
+        hs = np.empty((b, 2, h, w), np.float32) if self.hints is not None else None
         for i, k in enumerate(idx):
             left = self.data.left[k].astype(np.float32) / 255.0
             right = self.data.right[k].astype(np.float32) / 255.0
-            if cfg.hflip and rng.random() < 0.5:  # the mirrored right view is a left view
+            flip = cfg.hflip and rng.random() < 0.5
+            if flip:  # the mirrored right view is a left view
                 left, right = right[:, ::-1], left[:, ::-1]
             ls[i], rs[i] = colour_jitter([left, right], rng, cfg.colour_jitter)
+            if hs is not None and self.hints is not None:
+                hk = self.hints[k]
+                hs[i] = hk[::-1, :, ::-1] if flip else hk
         left_t, right_t = _to_tensor(ls), _to_tensor(rs)
-        return normalise(left_t), left_t, right_t
+        hints_t = torch.from_numpy(hs) if hs is not None else None
+        return normalise(left_t), left_t, right_t, hints_t
 
 
 def normalise(x01: torch.Tensor) -> torch.Tensor:
@@ -136,7 +153,7 @@ def normalise(x01: torch.Tensor) -> torch.Tensor:
     return (x01 - mean) / std
 
 
-def _loss(model, x, left, right, cfg: DepthTrainConfig, bf16: bool):
+def _loss(model, x, left, right, cfg: DepthTrainConfig, bf16: bool, hints=None):
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         disps = model(x.contiguous(memory_format=torch.channels_last))
     return monodepth_loss(
@@ -146,6 +163,9 @@ def _loss(model, x, left, right, cfg: DepthTrainConfig, bf16: bool):
         ssim_weight=cfg.ssim_weight,
         smooth_weight=cfg.smooth_weight,
         lr_weight=cfg.lr_weight,
+        full_res=cfg.full_res,
+        hints=hints,
+        hint_weight=cfg.hint_weight,
     )
 
 
@@ -237,20 +257,25 @@ def train_net(
     model.train()
     model.to(memory_format=torch.channels_last)
     bf16 = cfg.bf16 and bf16_supported()
-    batches = _Batches(data, cfg)
+    hints = None
+    if cfg.depth_hints and step < cfg.steps:
+        from hetnav.perception.depth_hints import stereo_hints
+
+        hints = stereo_hints(data.left, data.right, cfg.model.max_disparity, progress=progress)
+    batches = _Batches(data, cfg, hints)
     load0 = os.getloadavg()[0]
     bar = tqdm(total=cfg.steps, initial=step, desc="train depth", unit="step", disable=not progress)
     t_start = time.perf_counter() - elapsed
     while step < cfg.steps:
         for g in opt.param_groups:
             g["lr"] = cfg.lr * lr_factor(step, cfg.warmup_steps, cfg.steps)
-        x, left, right = batches.batch(step)
-        loss, parts = _loss(model, x, left, right, cfg, bf16)
+        x, left, right, hint = batches.batch(step)
+        loss, parts = _loss(model, x, left, right, cfg, bf16, hint)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         step += 1
-        log.append([step, *(round(parts[k], 6) for k in ("total", "appearance", "smooth", "lr"))])
+        log.append([step, *(round(parts[k], 6) for k in _LOG_PARTS)])
         bar.update(1)
         bar.set_postfix(loss=f"{parts['total']:.4f}")
         elapsed = time.perf_counter() - t_start
@@ -264,7 +289,7 @@ def train_net(
     val = validate(model, data, cfg)
     with open(out / "depth_log.csv", "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(["step", "total", "appearance", "smooth", "lr"])
+        w.writerow(["step", *_LOG_PARTS])
         w.writerows(log)
     w_in, h_in = data.input_size
     summary = DepthTrainSummary(

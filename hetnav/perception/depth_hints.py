@@ -1,0 +1,69 @@
+"""Proxy disparities from a classical stereo matcher, for Depth Hints (Watson, Firman,
+Brostow and Mac Aodha, ICCV 2019).
+
+The photometric loss of Monodepth only sees a few pixels around the current estimate, so a
+net that starts at a small disparity rarely finds the large disparities of a wall half a
+metre away. Semi-global matching (OpenCV's ``StereoSGBM``) searches every disparity up to the
+net's maximum; its answer, where it has one, is offered to the loss as a hint that is used
+only where it explains the stereo pair better than the prediction
+(:func:`hetnav.perception.depth_losses.monodepth_loss`). The hints come from the training
+pairs alone; ground-truth depth is never read.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["sgbm_disparity", "stereo_hints"]
+
+BLOCK = 5
+
+
+def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disparity: float) -> np.ndarray:
+    """Left-view disparity ``(h, w) float32`` (fraction of width, NaN where the matcher gave
+    none) of the rectified pair ``left``, ``right (h, w, 3) uint8``; the right camera sits at
+    +x, so a left pixel at ``x`` matches the right one at ``x - d * w``."""
+    import cv2
+
+    w = left.shape[1]
+    n = max(16, int(np.ceil(max_disparity * w / 16.0)) * 16)
+    m = cv2.StereoSGBM_create(
+        minDisparity=0,
+        numDisparities=n,
+        blockSize=BLOCK,
+        P1=8 * 3 * BLOCK * BLOCK,
+        P2=32 * 3 * BLOCK * BLOCK,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
+    raw = m.compute(np.ascontiguousarray(left), np.ascontiguousarray(right))
+    d = raw.astype(np.float32) / 16.0
+    d[raw <= 0] = np.nan
+    return d / float(w)
+
+
+def stereo_hints(
+    left: np.ndarray, right: np.ndarray, max_disparity: float, progress: bool = False
+) -> np.ndarray:
+    """Hints of both views of every pair ``left``, ``right (N, h, w, 3) uint8``:
+    ``(N, 2, h, w) float16``, channel 0 the left view's disparity, 1 the right view's (the
+    mirrored pair matched the other way round), NaN where there is none. Deterministic: one
+    OpenCV thread."""
+    import cv2
+    from tqdm import tqdm
+
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        n, h, w, _ = left.shape
+        out = np.empty((n, 2, h, w), np.float16)
+        for i in tqdm(range(n), desc="stereo hints", unit="pair", disable=not progress):
+            out[i, 0] = sgbm_disparity(left[i], right[i], max_disparity)
+            mirrored = sgbm_disparity(right[i, :, ::-1], left[i, :, ::-1], max_disparity)
+            out[i, 1] = mirrored[:, ::-1]
+    finally:
+        cv2.setNumThreads(threads)
+    return out

@@ -1,0 +1,163 @@
+"""Depth Hints (semi-global matching proxies in the stereo loss) and Monodepth's mirrored
+post-processing."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from hetnav.config import DepthModelConfig, DepthTrainConfig
+from hetnav.perception.depth import DepthModel, _blend_mirrored, save_depth_model
+from hetnav.perception.depth_hints import sgbm_disparity, stereo_hints
+from hetnav.perception.depth_losses import hint_masks, monodepth_loss, warp_horizontal
+from hetnav.perception.nets import MonodepthNet
+
+TINY = DepthModelConfig(encoder=(8, 8, 12, 16, 16), decoder=(16, 12, 8, 8, 8))
+
+
+def _pair(rng: np.random.Generator, h: int, w: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """A fronto-parallel textured scene at disparity ``k`` pixels seen by the left camera and
+    the right one at +x: left(x) = right(x - k)."""
+    import cv2
+
+    small = rng.integers(0, 256, (h // 2, (w + k) // 2 + 1, 3), dtype=np.uint8)
+    scene = cv2.resize(small, (2 * small.shape[1], h), interpolation=cv2.INTER_LINEAR)
+    left = np.ascontiguousarray(scene[:, :w])
+    right = np.ascontiguousarray(scene[:, k : k + w])
+    return left, right
+
+
+def test_semi_global_matching_finds_a_large_known_disparity():
+    rng = np.random.default_rng(0)
+    h, w, k = 64, 128, 30  # a quarter of the width: a wall a few decimetres away
+    left, right = _pair(rng, h, w, k)
+    d = sgbm_disparity(left, right, 0.3)
+    assert d.shape == (h, w) and d.dtype == np.float32
+    valid = np.isfinite(d)
+    # OpenCV leaves the leftmost search range (48 columns here) without an answer
+    assert valid[:, 48 + 4 : -4].mean() > 0.8
+    assert np.median(d[valid]) * w == pytest.approx(k, abs=0.5)
+    assert np.all(d[valid] > 0)
+
+
+def test_hints_of_the_right_view_are_the_mirrored_match():
+    rng = np.random.default_rng(1)
+    h, w, k = 64, 128, 12
+    left, right = _pair(rng, h, w, k)
+    hints = stereo_hints(left[None], right[None], 0.3)
+    assert hints.shape == (1, 2, h, w) and hints.dtype == np.float16
+    for c in (0, 1):
+        v = np.isfinite(hints[0, c])
+        assert v.mean() > 0.5
+        assert np.median(hints[0, c][v].astype(np.float32)) * w == pytest.approx(k, abs=0.5)
+    # the right view's hint reconstructs the right image from the left one
+    t = lambda a: torch.from_numpy(a.transpose(2, 0, 1)[None].astype(np.float32) / 255)  # noqa: E731
+    hr = torch.from_numpy(np.nan_to_num(hints[0, 1].astype(np.float32)))[None, None]
+    est = warp_horizontal(t(left), hr)
+    v = torch.from_numpy(np.isfinite(hints[0, 1]))[None, None]
+    assert float((est - t(right)).abs().mean(1, keepdim=True)[v].mean()) < 0.02
+    again = stereo_hints(left[None], right[None], 0.3)
+    assert np.array_equal(hints, again, equal_nan=True)  # deterministic
+
+
+def _tensors(rng, n, h, w, k):
+    pairs = [_pair(rng, h, w, k) for _ in range(n)]
+
+    def t(i):
+        return torch.from_numpy(
+            np.stack([p[i] for p in pairs]).transpose(0, 3, 1, 2).astype(np.float32) / 255
+        )
+
+    return t(0), t(1)
+
+
+def test_hints_are_used_only_where_they_explain_the_pair_better():
+    rng = np.random.default_rng(2)
+    h, w, k = 32, 64, 6
+    left, right = _tensors(rng, 2, h, w, k)
+    true = torch.full((2, 2, h, w), k / w)
+    wrong = torch.full((2, 2, h, w), 1 / w)
+    # a correct hint beats a wrong prediction almost everywhere the cameras share
+    use = hint_masks(wrong, true, left, right, 0.85)
+    assert use.shape == (2, 2, h, w) and use.dtype == torch.bool
+    assert use[:, :, :, k + 2 : -k - 2].float().mean() > 0.9
+    # a wrong hint never overrides a correct prediction where both views see the scene
+    assert hint_masks(true, wrong, left, right, 0.85)[:, :, :, k + 2 : -k - 2].float().mean() < 0.05
+    # NaN hints are never used
+    none = torch.full_like(true, float("nan"))
+    assert not hint_masks(wrong, none, left, right, 0.85).any()
+
+
+def test_the_hint_term_pulls_the_prediction_towards_the_hint():
+    rng = np.random.default_rng(3)
+    h, w, k = 32, 64, 6
+    left, right = _tensors(rng, 1, h, w, k)
+    hints = torch.full((1, 2, h, w), k / w)
+    logit = torch.full((1, 2, h, w), -3.0, requires_grad=True)
+
+    def disps():
+        d0 = 0.3 * torch.sigmoid(logit)
+        return [d0] + [torch.nn.functional.avg_pool2d(d0, 2**s) for s in (1, 2, 3)]
+
+    _, no_hint = monodepth_loss(disps(), left, right)
+    assert no_hint["hint"] == 0.0
+    opt = torch.optim.Adam([logit], lr=0.3)
+    errs = []
+    for _ in range(12):
+        loss, parts = monodepth_loss(disps(), left, right, smooth_weight=0.0, hints=hints)
+        errs.append(float((disps()[0] - hints).abs().mean().detach() * w))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert parts["hint"] > 0
+    assert errs[-1] < 0.5 * errs[0]
+
+
+def test_batches_mirror_and_swap_the_hints_with_the_pair():
+    from hetnav.perception.train_depth import DepthTrainData, _Batches
+
+    rng = np.random.default_rng(4)
+    h, w = 32, 64
+    pairs = [_pair(rng, h, w, int(k)) for k in rng.integers(2, 10, 6)]
+    left = np.stack([p[0] for p in pairs])
+    right = np.stack([p[1] for p in pairs])
+    data = DepthTrainData(left, right, left[:0], right[:0], {}, "0" * 64, {})
+    cfg = DepthTrainConfig(model=TINY, batch_size=6, colour_jitter=0.0)
+    batches = _Batches(data, cfg, stereo_hints(left, right, 0.3))
+    flipped = 0
+    for step in range(4):
+        _, lt, rt, ht = batches.batch(step)
+        for i in range(6):
+            hl = torch.nan_to_num(ht[i : i + 1, :1])
+            v = torch.isfinite(ht[i : i + 1, :1])
+            est = warp_horizontal(rt[i : i + 1], -hl)
+            assert float((est - lt[i : i + 1]).abs().mean(1, keepdim=True)[v].mean()) < 0.03
+            as_stored = [np.allclose(lt[i].numpy(), x.transpose(2, 0, 1) / 255.0) for x in left]
+            flipped += not any(as_stored)
+    assert 0 < flipped < 24  # both kinds of sample were checked
+
+
+def test_mirrored_post_processing_blends_the_two_predictions(tmp_path):
+    plain, mirrored = np.zeros((1, 2, 40), np.float32), np.ones((1, 2, 40), np.float32)
+    b = _blend_mirrored(plain, mirrored)[0, 0]
+    assert b[0] == 1.0 and b[-1] == 0.0  # left edge: mirrored only; right edge: plain only
+    assert np.allclose(b[5:35], 0.5)
+    torch.manual_seed(0)
+    net = MonodepthNet(TINY.encoder, TINY.decoder).eval()
+    meta = {
+        "input_size": [64, 32],
+        "camera": {"baseline_m": 0.12, "focal_px_input": 32.0},
+        "normalisation": {"mean": [0.5] * 3, "std": [0.25] * 3},
+    }
+    path = tmp_path / "d.pt"
+    save_depth_model(path, net, TINY, meta)
+    m = DepthModel.load(path)
+    rgb = np.random.default_rng(5).integers(0, 256, (2, 32, 64, 3), dtype=np.uint8)
+    raw = m.disparity(rgb, post_process=False)
+    mir = m.disparity(np.ascontiguousarray(rgb[:, :, ::-1]), post_process=False)[:, :, ::-1]
+    assert not m.post_process  # weights calibrated without it keep their behaviour
+    assert np.array_equal(m.disparity(rgb), raw)
+    m.post_process = True  # what calibrate() records for new weights
+    assert np.allclose(m.disparity(rgb), _blend_mirrored(raw, mir), atol=1e-6)
+    assert dataclasses.asdict(DepthTrainConfig())["depth_hints"] is True
