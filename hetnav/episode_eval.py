@@ -109,7 +109,13 @@ def run_matrix(
         from concurrent.futures import ProcessPoolExecutor
         from multiprocessing import get_context
 
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as ex:
+        from hetnav.suite.runner import _worker_init
+
+        # the suite runner's worker set-up: SIGINT left to this process, and each worker
+        # dies with it (a killed evaluation left its workers behind)
+        with ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_worker_init
+        ) as ex:
             for r in ex.map(_worker, tasks):
                 out.append(r)
                 bar.update(1)
