@@ -24,6 +24,7 @@ BENCHES: dict[str, str] = {
     "localization": "hetnav.bench.localization",
     "perception": "hetnav.bench.perception",
     "episode": "hetnav.bench.episode",
+    "suite": "hetnav.bench.suite",
 }
 
 #: ``hetnav eval NAME`` -> module

@@ -572,3 +572,34 @@ def test_the_cli_writes_figures_and_a_baseline_the_report_reads(reference, tmp_p
     assert b["configs"]["oracle"]["success_rate"] == figs["success_rate_oracle"] == 1.0
     html = write_report(out, baseline=base).read_text(encoding="utf-8")
     assert "no baseline" not in html
+
+
+def test_bench_suite_times_both_worker_counts_and_the_ceiling(tiny, tmp_path, capsys):
+    """``hetnav bench suite`` on the tiny suite: its flat figures, the table, and the check
+    that the worker count changes no episode's figures."""
+    out = tmp_path / "bench"
+    rc = main(
+        [
+            "bench",
+            "suite",
+            "--suite",
+            str(tiny),
+            "--ceiling-episodes",
+            "1",
+            "--quiet",
+            "--json",
+            str(tmp_path / "s.json"),
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    f = json.loads((tmp_path / "s.json").read_text())
+    assert f["episodes"] == 4 and f["same_figures"] is True
+    for k in ("wall_s_1", "wall_s_2", "ceiling_t1_s", "ceiling_t2_s"):
+        assert f[k] > 0
+    assert f["speedup_2_vs_1"] == pytest.approx(f["wall_s_1"] / f["wall_s_2"])
+    assert f["machine_ceiling_2"] == pytest.approx(2 * f["ceiling_t1_s"] / f["ceiling_t2_s"])
+    assert "speedup 2 vs 1 worker" in (out / "suite.md").read_text()
+    assert main(["bench", "suite", "--suite", str(tiny), "--limit", "0"]) == 2
+    assert "--limit: must be >= 1" in capsys.readouterr().err
