@@ -586,7 +586,7 @@ class DepthTrainConfig:
     """
 
     model: DepthModelConfig = field(default_factory=DepthModelConfig)
-    steps: int = 3500  # about 60 min at 256x128 on one CPU core (fp32, no bf16 on this CPU)
+    steps: int = 5000  # about 62 min at 256x128 on one core here (fp32: this CPU has no bf16)
     batch_size: int = 8
     lr: float = 1e-3  # Adam, warm-up then cosine decay
     weight_decay: float = 0.0
@@ -598,8 +598,10 @@ class DepthTrainConfig:
     # Monodepth2's multi-scale loss: every scale's disparity upsampled to the input size
     # (off: half again the time per step, which the 90-minute budget cannot afford)
     full_res: bool = False
-    # Depth Hints (Watson et al. 2019): semi-global matching of the training pairs as a proxy
-    depth_hints: bool = True
+    # Depth Hints (Watson et al. 2019): semi-global matching of the training pairs as a proxy.
+    # Off: measured here it halves the wall-dominated abs rel but doubles the error on the
+    # (mostly untextured) obstacles that fusion uses (assets/depth/MODEL_CARD.md)
+    depth_hints: bool = False
     hint_weight: float = 1.0
     colour_jitter: float = 0.2  # brightness/contrast/per-channel gain, the same on both views
     hflip: bool = True  # swap and mirror the pair (Godard's flip augmentation)
@@ -955,6 +957,10 @@ class EpisodeConfig:
     localization: str = "amcl"
     segmentation: str = "trained"
     depth: str = "trained"
+    # Monodepth's mirrored post-processing in the trained depth stage, where the weights were
+    # calibrated with it (the shipped ones are): off runs the net once per frame instead of
+    # on a batch of two, faster and less accurate (assets/depth/MODEL_CARD.md)
+    depth_post_process: bool = True
     camera_width: int = 512
     camera_height: int = 256
     new_obstacles: int = 2  # obstacles placed on or near the planned path after mapping

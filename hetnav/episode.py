@@ -402,7 +402,9 @@ class _TrackerPerception(_Perception):
         t1 = time.perf_counter()
         timer.add("segmentation", t1 - t0)
         if self.depth is not None:
-            depth = self.depth.predict(rgb)
+            # off by the episode's choice, never on for weights calibrated without it
+            pp = self.depth.post_process and self.cfg.depth_post_process
+            depth = self.depth.predict(rgb, post_process=pp)
         elif self.noise is not None:
             depth = self.noise.apply(frame.depth, frame.instances, self.rng)
         else:

@@ -5,8 +5,10 @@ threads (2 by default, the issues' setting): for segmentation a
 :class:`~hetnav.perception.segmentation.Segmenter` call (normalisation, network, softmax,
 arg-max, back to numpy), for depth :meth:`~hetnav.perception.depth.DepthModel.predict`
 (area-downsampling to the net's 256x128, network, upsampling of the disparity, conversion
-to metres). ``depth_net_512x256_ms`` times the depth net alone run at the full 512x256. The
-obstacle-instance step (morphology and connected components) is timed separately. A model
+to metres), with the weights' post-processing (the net on the image and its mirror image,
+one batch of two) and, as ``depth_WxH_plain_ms``, without it. ``depth_net_512x256_ms``
+times the depth net alone run at the full 512x256. The obstacle-instance step (morphology
+and connected components) is timed separately. A model
 whose default weights are not installed is reported as null with a note.
 """
 
@@ -136,6 +138,16 @@ def _bench_depth(args: argparse.Namespace, res: BenchResult) -> None:
             )
         )
         res.figures[f"depth_{w}x{h}_ms"] = ms
+        if model.post_process:  # its cost, measured beside it
+            ms = time_ms(
+                lambda img=img: model.predict(img, post_process=False),
+                repeat=args.repeat,
+                warmup=5,
+            )
+            res.rows.append(
+                Row(f"  depth {w}x{h} without post-processing", ms, "ms", note="net run once")
+            )
+            res.figures[f"depth_{w}x{h}_plain_ms"] = ms
     x = torch.zeros(1, 3, 256, 512).contiguous(memory_format=torch.channels_last)
 
     def net_full() -> None:

@@ -238,16 +238,17 @@ class DepthModel:
         *,
         out_size: tuple[int, int] | None = None,
         conversion: str | None = None,
+        post_process: bool | None = None,
     ) -> np.ndarray:
         """Metric depth ``(H, W) float32`` of one image ``rgb (H, W, 3) uint8``, at the
-        image's size or at ``out_size = (W, H)``."""
+        image's size or at ``out_size = (W, H)``; ``post_process`` as in :meth:`disparity`."""
         import cv2
 
         img = np.asarray(rgb)
         if img.ndim != 3:
             raise ValueError(f"rgb must be (H, W, 3) uint8, got shape {img.shape}")
         w, h = out_size or (img.shape[1], img.shape[0])
-        disp = self.disparity(img[None])[0]
+        disp = self.disparity(img[None], post_process=post_process)[0]
         if disp.shape != (h, w):
             disp = cv2.resize(disp, (w, h), interpolation=cv2.INTER_LINEAR)
         return self.to_depth(disp, conversion)

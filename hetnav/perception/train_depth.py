@@ -2,12 +2,13 @@
 
 Monodepth's recipe (Godard et al. 2017): the net sees the left image only and predicts left
 and right disparities at four scales; the loss (:mod:`hetnav.perception.depth_losses`)
-reconstructs each view from the other one; with ``depth_hints`` (the default) it also offers
-each pixel the answer of a semi-global matcher run on the same pair
+reconstructs each view from the other one. With ``depth_hints`` (off by default) it also
+offers each pixel the answer of a semi-global matcher run on the same pair
 (:mod:`hetnav.perception.depth_hints`, Watson et al. 2019), used only where that answer
-explains the pair better, which is how the net learns the large disparities of walls and
-obstacles within a metre that the photometric loss alone does not find from its small
-starting disparity. Ground-truth depth is never loaded here: the data
+explains the pair better: the net then learns the large disparities of walls within a metre,
+which the photometric loss alone does not find from its small starting disparity, but
+measured here it left the untextured obstacles worse (``assets/depth/MODEL_CARD.md``).
+Ground-truth depth is never loaded here: the data
 is read with :func:`~hetnav.perception.stereo_data.load_stereo` without ``truth``. Only after
 training does :func:`hetnav.perception.depth.calibrate` fit the disparity-to-depth conversion
 (paper Eq. 4) against the ground truth of the validation split, a calibration of the output,

@@ -84,14 +84,15 @@ def test_shipped_weights_are_small_and_carry_their_provenance(model):
     assert len(meta["data_manifest_sha256"]) == 64
     assert meta["train_config"]["ssim_weight"] == 0.85
     assert meta["calibration"]["conversion"] in ("eq4", "geometric")
+    assert meta["calibration"]["post_process"] is True and model.post_process
     assert len(meta["val_error_bins"]) == 11
 
 
 @pytestmark_shipped
 @pytest.mark.xfail(
     strict=True,
-    reason="the shipped model misses the target: abs rel 0.216, delta1 0.845 on these pairs "
-    "(test split: 0.345, 0.823); see hetnav/assets/depth/MODEL_CARD.md",
+    reason="the shipped model misses the target: abs rel 0.184, delta1 0.873 on these pairs "
+    "(test split: 0.295, 0.852); see hetnav/assets/depth/MODEL_CARD.md",
 )
 def test_shipped_weights_reach_the_accuracy_target_on_a_fixed_test_set(model, fixed_test_set):
     left, depth, labels = fixed_test_set
@@ -105,13 +106,15 @@ def test_shipped_weights_reach_the_accuracy_target_on_a_fixed_test_set(model, fi
 @pytestmark_shipped
 def test_shipped_weights_hold_their_measured_accuracy(model, fixed_test_set):
     """The regression gate while the target is missed: what the shipped weights measure on
-    these pairs (abs rel 0.216, delta1 0.845), with a little room, so a worse retrain fails."""
+    these pairs (abs rel 0.184, delta1 0.873, obstacle error at 1 m 0.255 m), with a little
+    room, so a worse retrain (or calibration) fails."""
     left, depth, labels = fixed_test_set
     f = evaluate(model, left, depth, labels, conversions=(model.conversion,))[
         model.conversion
     ].figures()
-    assert f["abs_rel"] <= 0.24, f
-    assert f["delta1"] >= 0.82, f
+    assert f["abs_rel"] <= 0.20, f
+    assert f["delta1"] >= 0.86, f
+    assert f["obstacle_mae_1m"] <= 0.28, f
 
 
 @pytestmark_shipped

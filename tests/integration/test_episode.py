@@ -62,6 +62,37 @@ def test_same_seed_same_log_with_the_trained_nets(cache, models):
     assert c.obstacles != a.obstacles
 
 
+def test_the_episode_chooses_the_depth_post_processing(cache, models):
+    """``depth_post_process``: the shipped weights' mirrored post-processing by default, off
+    when the episode says so (and never on for weights calibrated without it)."""
+    depth = models["depth"]
+    seen = []
+
+    class Spy:
+        post_process = depth.post_process
+        sigma_m = depth.sigma_m
+
+        def predict(self, rgb, **kw):
+            seen.append(kw.get("post_process"))
+            return depth.predict(rgb, **kw)
+
+    assert depth.post_process  # the shipped weights are calibrated with it
+    for choice in (True, False):
+        cfg = EpisodeConfig(
+            sensors="fusion",
+            camera_width=256,
+            camera_height=128,
+            map="ground_truth",
+            timeout_s=1.0,
+            depth_post_process=choice,
+        )
+        seen.clear()
+        run_episode(
+            _world("corridor-7"), cfg, 3, cache_dir=cache, models={**models, "depth": Spy()}
+        )
+        assert seen and set(seen) == {choice}
+
+
 @pytest.mark.parametrize("name", CANONICAL)
 def test_oracle_succeeds_on_every_canonical_world(name, cache):
     cfg = EpisodeConfig(sensors="oracle", map="ground_truth")

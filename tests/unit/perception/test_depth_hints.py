@@ -160,4 +160,25 @@ def test_mirrored_post_processing_blends_the_two_predictions(tmp_path):
     assert np.array_equal(m.disparity(rgb), raw)
     m.post_process = True  # what calibrate() records for new weights
     assert np.allclose(m.disparity(rgb), _blend_mirrored(raw, mir), atol=1e-6)
-    assert dataclasses.asdict(DepthTrainConfig())["depth_hints"] is True
+    # predict: the weights' choice by default, plain when asked (an episode's choice)
+    one = rgb[0]
+    assert np.allclose(m.predict(one, post_process=False), m.to_depth(raw[0]), atol=1e-5)
+    assert np.allclose(m.predict(one), m.to_depth(_blend_mirrored(raw, mir)[0]), atol=1e-5)
+
+
+def test_the_full_resolution_loss_changes_only_the_coarse_scales():
+    """Monodepth2's variant: scale 0 is the same; coarser scales are judged at full size, so
+    a coarse disparity that is right at full resolution costs what the fine one does."""
+    rng = np.random.default_rng(6)
+    h, w, k = 32, 64, 4
+    left, right = _tensors(rng, 1, h, w, k)
+    d0 = torch.full((1, 2, h, w), k / w)
+    coarse = [torch.full((1, 2, h // 2**s, w // 2**s), k / w) for s in (1, 2, 3)]
+    kw = {"smooth_weight": 0.0}
+    one = [monodepth_loss([d0], left, right, full_res=f, **kw)[1]["total"] for f in (0, 1)]
+    assert one[0] == one[1]
+    four = monodepth_loss([d0, *coarse], left, right, full_res=True, **kw)[1]
+    assert four["appearance"] == pytest.approx(4 * one[0], rel=1e-5)  # each scale as scale 0
+    plain = monodepth_loss([d0, *coarse], left, right, **kw)[1]
+    assert plain["appearance"] != pytest.approx(four["appearance"], rel=1e-3)
+    assert not dataclasses.asdict(DepthTrainConfig())["depth_hints"]  # the shipped recipe
