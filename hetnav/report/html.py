@@ -326,6 +326,12 @@ def _load_suite(suite_dir: Path) -> dict[str, Any]:
     baseline = suite.get("baseline")
     if baseline is not None and not isinstance(baseline, str):
         raise ReportInputError(f"{path}: 'baseline' must be a path or null")
+    worlds = suite.get("worlds", [])
+    if not isinstance(worlds, list) or not all(isinstance(w, str) for w in worlds):
+        raise ReportInputError(f"{path}: 'worlds' must be a list of names")
+    for key in ("name", "description", "source"):
+        if not isinstance(suite.get(key, ""), str | None):
+            raise ReportInputError(f"{path}: {key!r} must be a string")
     return suite
 
 
@@ -787,7 +793,8 @@ def _inline_md(text: str) -> Markup:
 
 
 def _md_blocks(text: str) -> list[dict[str, Any]]:
-    """A markdown fragment as paragraphs, bullet lists, pipe tables and indented code."""
+    """A markdown fragment as paragraphs, sub-headings, bullet lists, pipe tables and indented
+    code."""
     blocks: list[dict[str, Any]] = []
     para: list[str] = []
     items: list[str] = []
@@ -827,6 +834,9 @@ def _md_blocks(text: str) -> list[dict[str, Any]]:
             blocks.append({"kind": "pre", "text": stripped})
         elif not stripped:
             flush()
+        elif re.match(r"#{3,6} ", stripped):  # a sub-heading inside the section
+            flush()
+            blocks.append({"kind": "h", "html": _inline_md(stripped.lstrip("#").strip())})
         elif stripped[:2] in ("- ", "* "):
             if not items:
                 flush()
@@ -1122,7 +1132,7 @@ def write_report(
             ep=ctx,
             back=_href(index, e.page.parent),
             log_href=_href(e.log_path, e.page.parent),
-            suite_name=str(suite.get("name", root.name)),
+            suite_name=str(suite.get("name") or root.name),
         )
         atomic_write(e.page, html)
         if e.id not in shown:
@@ -1170,10 +1180,10 @@ def write_report(
         if e.id in shown
     ]
     html = env.get_template("index.html").render(
-        title=f"hetnav suite report: {suite.get('name', root.name)}",
+        title=f"hetnav suite report: {suite.get('name') or root.name}",
         version=__version__,
         suite={
-            "name": str(suite.get("name", root.name)),
+            "name": str(suite.get("name") or root.name),
             "description": str(suite.get("description", "") or ""),
             "source": str(suite.get("source", "") or ""),
             "worlds": [str(w) for w in suite.get("worlds", [])],

@@ -140,6 +140,7 @@ def test_fusion_heights_and_model_cards(report):
     # the model cards' metric tables
     assert "98.54 %" in html and "obstacle" in html  # segmentation precision
     assert "0.5-1.0" in html and "980922" in html  # depth error versus distance
+    assert "<li>Large disparities are rarely learned." in html  # a list in the depth card
 
 
 def test_episode_pages(report, parse_html):
@@ -198,6 +199,31 @@ def test_bad_lines_missing_log_and_bad_baseline(suite_copy):
         write_report(suite_copy)
     with pytest.raises(UsageError, match="no such suite folder"):
         write_report(suite_copy / "nowhere")
+
+
+def test_a_suite_json_of_the_wrong_shape_is_named(suite_copy):
+    good = json.loads((suite_copy / "suite.json").read_text())
+    for key, value, msg in (
+        ("worlds", None, "'worlds' must be a list of names"),
+        ("worlds", [1], "'worlds' must be a list of names"),
+        ("description", 3, "'description' must be a string"),
+    ):
+        (suite_copy / "suite.json").write_text(json.dumps({**good, key: value}))
+        with pytest.raises(ReportInputError, match=msg):
+            write_report(suite_copy)
+    (suite_copy / "suite.json").write_text(json.dumps({**good, "name": None}))
+    assert "hetnav suite report: copy" in write_report(suite_copy).read_text()  # the folder's
+
+
+def test_model_card_markdown_blocks():
+    from hetnav.report.html import _md_blocks
+
+    blocks = _md_blocks(
+        "Intro\n\n### Tried\n- one\n  more\n- two\n\n| a | b |\n|---|--:|\n| 1 | 2 |"
+    )
+    assert [b["kind"] for b in blocks] == ["p", "h", "ul", "table"]
+    assert blocks[1]["html"] == "Tried" and blocks[2]["items"] == ["one more", "two"]
+    assert blocks[3]["align"] == ["left", "right"]
 
 
 def test_an_existing_report_survives_a_failed_rewrite(suite_copy):
