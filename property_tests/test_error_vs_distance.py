@@ -80,7 +80,7 @@ def _measure(pl, stack: str, seed: int = 0) -> dict:
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="issue 7: the shipped Monodepth's error is erratic, not growing with "
-                "distance (2.6 m off at 1 m beside 0.05 m at 5 m in one batch); abs rel 0.345",
+                "distance over these placements (test split abs rel 0.295; see its model card)",
             ),
         ),
     ],
