@@ -4,11 +4,13 @@ the time goes, and how close it is to the renderer's own floor.
 Each configuration runs the same episode (world, seed, new obstacles) to its end, ``--repeat``
 times (the episode is the same each time, bit for bit; only the wall time varies with the
 machine's other load): ``lidar``, then ``fusion`` with the shipped segmentation and depth nets
-at 512x256 and at 256x128 (camera at 5 Hz). The figure is the median run's; the spread of
-the repeats is reported beside it. The real-time factor is simulated seconds per wall second of the
-control loop (from the first step to the last: sensing, localization, perception, costmap,
-planning, control, simulation). Setting up (loading the nets, the initial map from the
-cache, the roadmap, building the scene) is reported apart.
+at 512x256 and at 256x128 (camera at 5 Hz), and ``fusion_256x128_plain``, the same without
+the depth net's mirrored post-processing (``EpisodeConfig.depth_post_process``), to show its
+cost in the same run; ``--configs`` picks some of them. The figure is the median run's; the
+spread of the repeats is reported beside it. The real-time factor is simulated seconds per
+wall second of the control loop (from the first step to the last: sensing, localization,
+perception, costmap, planning, control, simulation). Setting up (loading the nets, the
+initial map from the cache, the roadmap, building the scene) is reported apart.
 
 The reference is the renderer itself, in the same run: the RTF of a loop that did nothing
 but render the camera frames (``floor = simulated time / render time``); ``of_floor`` is the
@@ -28,6 +30,19 @@ __all__ = ["add_arguments", "run"]
 SETUP_STAGES = ("map", "initial_plan")
 #: the issue's targets: simulated seconds per wall second
 TARGETS = {"lidar": 50.0, "fusion_512x256": 2.0, "fusion_256x128": 5.0}
+#: what each configuration runs (``EpisodeConfig`` fields besides the map)
+CONFIGS: dict[str, dict] = {
+    "lidar": {"sensors": "lidar"},
+    "fusion_512x256": {"sensors": "fusion"},
+    "fusion_256x128": {"sensors": "fusion", "camera_width": 256, "camera_height": 128},
+    "fusion_256x128_plain": {
+        "sensors": "fusion",
+        "camera_width": 256,
+        "camera_height": 128,
+        "depth_post_process": False,
+    },
+}
+TARGETS["fusion_256x128_plain"] = TARGETS["fusion_256x128"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,6 +54,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--repeat", type=int, default=3, help="runs per configuration; the median counts (3)"
+    )
+    p.add_argument(
+        "--configs",
+        default=",".join(CONFIGS),
+        help=f"comma-separated configurations to run (default all: {', '.join(CONFIGS)})",
     )
 
 
@@ -52,23 +72,25 @@ def run(args: argparse.Namespace) -> BenchResult:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
     if args.repeat < 1:
         raise UsageError(f"--repeat: must be >= 1, got {args.repeat}")
+    names = [c.strip() for c in args.configs.split(",") if c.strip()]
+    unknown = [c for c in names if c not in CONFIGS]
+    if not names or unknown:
+        raise UsageError(
+            f"--configs: unknown configuration {unknown[0] if unknown else '(none)'!r} "
+            f"(known: {', '.join(CONFIGS)})"
+        )
     world = (
         Path(args.world)
         if args.world
         else Path(__file__).resolve().parents[2] / "worlds" / "corridor-3.json"
     )
     spec = WorldSpec.load(world)
-    models = _load_models(EpisodeConfig(), None)
-    runs = {
-        "lidar": EpisodeConfig(sensors="lidar", map=args.map),
-        "fusion_512x256": EpisodeConfig(sensors="fusion", map=args.map),
-        "fusion_256x128": EpisodeConfig(
-            sensors="fusion", map=args.map, camera_width=256, camera_height=128
-        ),
-    }
+    runs = {name: EpisodeConfig(map=args.map, **CONFIGS[name]) for name in names}
+    models = (
+        _load_models(EpisodeConfig(), None) if any(c.uses_camera for c in runs.values()) else {}
+    )
     res = BenchResult("episode")
     figures: dict = {"world": spec.name, "seed": args.seed}
-    stage_ms: dict[str, float] = {}
     for name, cfg in runs.items():
         logs = [
             run_episode(spec, cfg, args.seed, cache_dir=args.cache, models=models)
@@ -109,7 +131,6 @@ def run(args: argparse.Namespace) -> BenchResult:
             if stage in SETUP_STAGES:
                 continue
             per_s = t["total_ms"] / sim_s  # wall ms per simulated second
-            stage_ms[f"{name}.{stage}"] = per_s
             figures[f"stage_ms.{name}.{stage}"] = per_s
             figures[f"stage_per_call_ms.{name}.{stage}"] = t["per_call_ms"]
             res.rows.append(
@@ -123,7 +144,6 @@ def run(args: argparse.Namespace) -> BenchResult:
             )
         accounted = sum(t["total_ms"] for k, t in log.timings_ms.items() if k not in SETUP_STAGES)
         figures[f"unaccounted_ms_{name}"] = (loop_ms - accounted) / sim_s
-    figures["stage_ms"] = stage_ms
     res.figures = figures
     res.notes.append(
         f"world {spec.name}, seed {args.seed}, map {args.map}, {args.repeat} runs per "

@@ -137,6 +137,33 @@ def test_bench_sensors_writes_its_figures(tmp_path, cli):
     assert (tmp_path / "bench" / "sensors.md").exists()
 
 
+def test_bench_episode_writes_flat_figures(tmp_path, cli, map_cache):
+    js = tmp_path / "e.json"
+    rc, text, _ = cli(
+        "bench",
+        "episode",
+        "--configs",
+        "lidar",
+        "--map",
+        "ground_truth",
+        "--repeat",
+        "1",
+        "--cache",
+        str(map_cache),
+        "--json",
+        str(js),
+        "--out",
+        str(tmp_path / "bench"),
+    )
+    assert rc == 0 and "| rtf lidar |" in text and "rtf fusion" not in text
+    figures = json.loads(js.read_text())
+    assert all(not isinstance(v, dict | list) for v in figures.values())  # flat
+    assert figures["rtf_lidar"] > 0 and figures["outcome_lidar"] == "success"
+    assert figures["stage_ms.lidar.localization"] > 0
+    rc, _, err = cli("bench", "episode", "--configs", "lidar,nope")
+    assert rc == 2 and "--configs: unknown configuration 'nope'" in err
+
+
 def test_console_script_and_debug_flag(tmp_path):
     exe = [sys.executable, "-m", "hetnav.cli"]
     r = subprocess.run(
