@@ -599,8 +599,9 @@ class DepthTrainConfig:
     # (off: half again the time per step, which the 90-minute budget cannot afford)
     full_res: bool = False
     # Depth Hints (Watson et al. 2019): semi-global matching of the training pairs as a proxy.
-    # Off: measured here it halves the wall-dominated abs rel but doubles the error on the
-    # (mostly untextured) obstacles that fusion uses (assets/depth/MODEL_CARD.md)
+    # Off: measured here it cut the wall-dominated abs rel by a third (0.295 to 0.195) but
+    # doubled the error on the untextured obstacles that fusion uses (0.29 to 0.57 m at 1 m;
+    # assets/depth/MODEL_CARD.md)
     depth_hints: bool = False
     hint_weight: float = 1.0
     colour_jitter: float = 0.2  # brightness/contrast/per-channel gain, the same on both views
