@@ -438,7 +438,8 @@ def run_suite(
 ) -> SuiteRun:
     """Run (or resume) ``suite`` into folder ``out`` (module docstring).
 
-    ``limit``: stop after this many attempts (tests; the rest stays missing)."""
+    ``limit``: stop after this many attempts, the longest episodes first (tests and
+    ``hetnav bench suite``; the rest stays missing)."""
     from tqdm import tqdm
 
     if workers < 1:
@@ -470,7 +471,9 @@ def run_suite(
     run = SuiteRun(out, len(tasks), skipped=len(tasks) - len(todo), repaired=note)
     if todo:
         _check_room(out, len(todo))
-    if workers > 1 or backend == "ray":  # the longest first: the workers finish together
+    if workers > 1 or backend == "ray" or limit is not None:
+        # the longest first: the workers finish together, and a limit stops a run at the
+        # same episodes whatever the worker count
         todo.sort(key=lambda t: (-_COST.get(t.config, 1.0), t.index))
     if limit is not None:
         todo = todo[:limit]

@@ -586,6 +586,8 @@ def test_bench_suite_times_both_worker_counts_and_the_ceiling(tiny, tmp_path, ca
             str(tiny),
             "--ceiling-episodes",
             "1",
+            "--limit",
+            "3",
             "--quiet",
             "--json",
             str(tmp_path / "s.json"),
@@ -595,7 +597,7 @@ def test_bench_suite_times_both_worker_counts_and_the_ceiling(tiny, tmp_path, ca
     )
     assert rc == 0
     f = json.loads((tmp_path / "s.json").read_text())
-    assert f["episodes"] == 4 and f["same_figures"] is True
+    assert f["episodes"] == 3 and f["same_figures"] is True  # the same 3 for every count
     for k in ("wall_s_1", "wall_s_2", "ceiling_t1_s", "ceiling_t2_s"):
         assert f[k] > 0
     assert f["speedup_2_vs_1"] == pytest.approx(f["wall_s_1"] / f["wall_s_2"])
