@@ -75,10 +75,8 @@ def run(args: argparse.Namespace) -> BenchResult:
     names = [c.strip() for c in args.configs.split(",") if c.strip()]
     unknown = [c for c in names if c not in CONFIGS]
     if not names or unknown:
-        raise UsageError(
-            f"--configs: unknown configuration {unknown[0] if unknown else '(none)'!r} "
-            f"(known: {', '.join(CONFIGS)})"
-        )
+        what = f"unknown configuration {unknown[0]!r}" if unknown else "none given"
+        raise UsageError(f"--configs: {what} (known: {', '.join(CONFIGS)})")
     world = (
         Path(args.world)
         if args.world

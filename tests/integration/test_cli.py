@@ -162,6 +162,8 @@ def test_bench_episode_writes_flat_figures(tmp_path, cli, map_cache):
     assert figures["stage_ms.lidar.localization"] > 0
     rc, _, err = cli("bench", "episode", "--configs", "lidar,nope")
     assert rc == 2 and "--configs: unknown configuration 'nope'" in err
+    rc, _, err = cli("bench", "episode", "--configs", ",")
+    assert rc == 2 and "--configs: none given (known: lidar," in err
 
 
 def test_console_script_and_debug_flag(tmp_path):
