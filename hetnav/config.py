@@ -443,6 +443,15 @@ class SegTrainConfig:
     them, plus ``aux_weight`` times the same on the auxiliary heads; the student adds
     ``kd_weight`` times the KL divergence to the teacher's outputs softened by
     ``kd_temperature`` (scaled by ``T^2``).
+
+    Two options beyond FasterSeg, off by default. ``small_instance_px`` weights the
+    cross-entropy of the pixels of small obstacles up: each pixel of a ground-truth obstacle
+    instance whose visible area ``A`` (in the full render) is below it counts
+    ``min(sqrt(small_instance_px / A), small_instance_max_weight)`` times (OHEM still picks
+    the pixels by their probability alone), because the instance recall counts a 250-pixel
+    box as much as a 20 000-pixel wall board. ``init`` starts every trained stage from the
+    weights in that file instead of a random initialisation (fine-tuning; the file's
+    architecture must be the stage's).
     """
 
     student: SegModelConfig = field(default_factory=SegModelConfig)
@@ -466,8 +475,19 @@ class SegTrainConfig:
     threads: int = 1  # torch CPU threads; 1 is fastest when other jobs share the 2 cores
     checkpoint_every: int = 200  # steps between resumable checkpoints
     val_every: int = 600  # steps between validation passes
+    small_instance_px: int = 0  # up-weight obstacles smaller than this [px] (0: off)
+    small_instance_max_weight: float = 4.0
+    init: str = ""  # weights file every stage starts from ("": random initialisation)
 
     def __post_init__(self) -> None:
+        if self.small_instance_px < 0:
+            raise ValueError(f"small_instance_px: must be >= 0, got {self.small_instance_px}")
+        if not self.small_instance_max_weight >= 1.0:
+            raise ValueError(
+                f"small_instance_max_weight: must be >= 1, got {self.small_instance_max_weight}"
+            )
+        if not isinstance(self.init, str):
+            raise ValueError(f"init: must be a file name, got {self.init!r}")
         for f in ("teacher_steps", "student_steps"):
             if getattr(self, f) < 0:
                 raise ValueError(f"{f}: must be >= 0, got {getattr(self, f)}")

@@ -245,6 +245,12 @@ def _train_seg_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teacher-steps", type=_nonneg_int, help=f"default {d.teacher_steps}")
     p.add_argument("--student-steps", type=_nonneg_int, help=f"default {d.student_steps}")
     p.add_argument("--seed", type=_nonneg_int, help=f"default {d.seed}")
+    p.add_argument(
+        "--init",
+        metavar="FILE",
+        help="start the trained stage from these weights (fine-tuning, e.g. --stage student "
+        "from the shipped student; with kd_weight = 0 it needs no teacher)",
+    )
 
 
 def _train_seg_run(args: argparse.Namespace) -> int:
@@ -257,6 +263,7 @@ def _train_seg_run(args: argparse.Namespace) -> int:
             "teacher_steps": args.teacher_steps,
             "student_steps": args.student_steps,
             "seed": args.seed,
+            "init": args.init,
         },
     )
     data = _ensure_data(args, SEG_DATA, "segmentation")

@@ -5,7 +5,10 @@ OHEM (online hard example mining, Shrivastava et al. 2016, as FasterSeg and OCNe
 segmentation): only the pixels the network finds hard enter the cross-entropy, those whose
 predicted probability of the true class is at most ``thresh`` (0.7), and never fewer than
 ``min_kept`` of them (FasterSeg: ``B*H*W / 16``); when too few pixels are that hard, the
-threshold rises to the ``min_kept``-th smallest true-class probability.
+threshold rises to the ``min_kept``-th smallest true-class probability. An optional per-pixel
+``weight`` turns the mean over the kept pixels into a weighted mean (hetnav's small-instance
+weighting, :attr:`hetnav.config.SegTrainConfig.small_instance_px`); which pixels are kept
+does not depend on it.
 """
 
 from __future__ import annotations
@@ -52,20 +55,29 @@ def ohem_cross_entropy(
     thresh: float = 0.7,
     min_kept: int = 0,
     ignore_index: int = IGNORE_INDEX,
+    weight: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Mean cross-entropy over the pixels :func:`ohem_keep_mask` keeps.
 
     logits : (B, C, H, W) tensor of float
     target : (B, H, W) tensor of int64, class indices or ``ignore_index``
+    weight : (B, H, W) tensor of float >= 0, optional; the mean is then
+        ``sum(w * ce) / sum(w)`` over the kept pixels
     """
     ce = F.cross_entropy(logits, target, ignore_index=ignore_index, reduction="none")
     valid = target != ignore_index
     with torch.no_grad():
         keep = ohem_keep_mask(torch.exp(-ce), valid, thresh, min_kept)
-    n = keep.sum()
-    if int(n) == 0:
+    if weight is None:
+        n = keep.sum()
+        if int(n) == 0:
+            return logits.sum() * 0.0
+        return (ce * keep).sum() / n
+    w = weight.to(ce.dtype) * keep
+    n = w.sum()
+    if float(n) <= 0.0:
         return logits.sum() * 0.0
-    return (ce * keep).sum() / n
+    return (ce * w).sum() / n
 
 
 def distillation_kl(

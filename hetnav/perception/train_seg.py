@@ -43,6 +43,7 @@ from hetnav.perception.model_io import (
     count_params,
     label_values,
     load_checkpoint,
+    load_state,
     model_from_checkpoint,
     save_checkpoint,
 )
@@ -71,6 +72,8 @@ class TrainData:
     val_labels : (M, H, W) ndarray of uint8, Label values
     input_size : (width, height) of the net's input
     manifest_sha256 : hash of the data set's manifest
+    weight : (N, Hr, Wr) ndarray of float16 or None, each training pixel's loss weight
+        (:func:`small_instance_weights`; None: all 1)
     """
 
     rgb: np.ndarray
@@ -80,9 +83,18 @@ class TrainData:
     input_size: tuple[int, int]
     manifest_sha256: str
     data_config: dict[str, Any]
+    weight: np.ndarray | None = None
 
     @classmethod
-    def load(cls, root: str | Path, classes: tuple[str, ...], progress: bool = True) -> TrainData:
+    def load(
+        cls,
+        root: str | Path,
+        classes: tuple[str, ...],
+        progress: bool = True,
+        *,
+        small_instance_px: int = 0,
+        small_instance_max_weight: float = 4.0,
+    ) -> TrainData:
         from hetnav.perception.datasets import load_split, manifest_hash, read_manifest
 
         m = read_manifest(root)
@@ -99,7 +111,30 @@ class TrainData:
             input_size=(int(cfg["input_width"]), int(cfg["input_height"])),
             manifest_sha256=manifest_hash(root),
             data_config=cfg,
+            weight=(
+                small_instance_weights(
+                    train.instances, small_instance_px, small_instance_max_weight
+                )
+                if small_instance_px > 0
+                else None
+            ),
         )
+
+
+def small_instance_weights(instances: np.ndarray, small_px: int, max_weight: float) -> np.ndarray:
+    """Per-pixel loss weights ``(N, H, W) float16`` of instance images ``(N, H, W)`` (index,
+    -1 for no obstacle): the pixels of an instance of area ``A < small_px`` weigh
+    ``min(sqrt(small_px / A), max_weight)``, every other pixel 1."""
+    out = np.ones(instances.shape, np.float16)
+    for i in range(instances.shape[0]):
+        inst = instances[i]
+        sel = inst >= 0
+        if not sel.any():
+            continue
+        area = np.bincount(inst[sel]).astype(np.float64)
+        w = np.minimum(np.sqrt(small_px / np.maximum(area, 1.0)), max_weight)
+        out[i][sel] = np.maximum(w, 1.0)[inst[sel]]
+    return out
 
 
 def class_targets(labels: np.ndarray, classes: tuple[str, ...]) -> np.ndarray:
@@ -122,7 +157,9 @@ class _Batches:
         self.mean = np.asarray(MEAN, np.float32)
         self.std = np.asarray(STD, np.float32)
 
-    def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """``(x, target, weight)``: normalised crops ``(B, 3, H, W)``, class indices
+        ``(B, H, W)`` and the pixels' loss weights (None without :attr:`TrainData.weight`)."""
         cfg = self.cfg
         b = cfg.batch_size
         idx = self.sampler.indices(step)
@@ -132,18 +169,24 @@ class _Batches:
         cw = min(cfg.crop_width, w_in, wr)
         xs = np.empty((b, h_in, cw, 3), np.float32)
         ys = np.empty((b, h_in, cw), np.int64)
+        wt = self.data.weight
+        ws = np.empty((b, h_in, cw), np.float32) if wt is not None else None
         for i, k in enumerate(idx):
             oy = int(rng.integers(0, hr - h_in + 1))
             ox = int(rng.integers(0, wr - cw + 1))
             img = self.data.rgb[k, oy : oy + h_in, ox : ox + cw].astype(np.float32) / 255.0
             lab = self.data.target[k, oy : oy + h_in, ox : ox + cw]
-            if cfg.hflip and rng.random() < 0.5:
+            flip = cfg.hflip and rng.random() < 0.5
+            if flip:
                 img, lab = img[:, ::-1], lab[:, ::-1]
             (img,) = colour_jitter([img], rng, cfg.colour_jitter)
             xs[i] = (img - self.mean) / self.std
             ys[i] = lab
+            if ws is not None:
+                wk = wt[k, oy : oy + h_in, ox : ox + cw]
+                ws[i] = wk[:, ::-1] if flip else wk
         x = torch.from_numpy(np.ascontiguousarray(xs.transpose(0, 3, 1, 2)))
-        return x, torch.from_numpy(ys)
+        return x, torch.from_numpy(ys), (torch.from_numpy(ws) if ws is not None else None)
 
 
 # -- loss ----------------------------------------------------------------------------------
@@ -152,15 +195,18 @@ def seg_loss(
     target: torch.Tensor,
     cfg: SegTrainConfig,
     teacher_logits: torch.Tensor | None = None,
+    weight: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """FasterSeg's loss: OHEM CE on the main head, ``aux_weight`` x OHEM CE on each auxiliary
-    head and, with a teacher, ``kd_weight`` x the distillation KL. Returns the total and its
-    parts."""
+    head and, with a teacher, ``kd_weight`` x the distillation KL. ``weight`` (B, H, W)
+    weights the pixels of the cross-entropy terms. Returns the total and its parts."""
     b, h, w = target.shape
     min_kept = b * h * w // cfg.ohem_min_kept_div
 
     def ohem(logits: torch.Tensor) -> torch.Tensor:
-        return ohem_cross_entropy(logits, target, thresh=cfg.ohem_thresh, min_kept=min_kept)
+        return ohem_cross_entropy(
+            logits, target, thresh=cfg.ohem_thresh, min_kept=min_kept, weight=weight
+        )
 
     main = ohem(out["main"])
     aux = sum((ohem(out[k]) for k in ("aux16", "aux32") if k in out), torch.zeros(()))
@@ -267,6 +313,8 @@ def train_stage(
     steps = cfg.teacher_steps if stage == "teacher" else cfg.student_steps
     torch.manual_seed(cfg.seed * 1000 + _STAGE_KEYS[stage])
     model = build_model(model_cfg)
+    if cfg.init:
+        _init_from(model, model_cfg, cfg.init)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     options = _options(cfg, data)
     out.mkdir(parents=True, exist_ok=True)
@@ -287,7 +335,7 @@ def train_stage(
     while step < steps:
         for g in opt.param_groups:
             g["lr"] = cfg.lr * lr_factor(step, cfg.warmup_steps, steps)
-        x, y = batches.batch(step)
+        x, y, wpx = batches.batch(step)
         x = x.contiguous(memory_format=torch.channels_last)
         t_logits = None
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
@@ -295,7 +343,7 @@ def train_stage(
                 with torch.no_grad():
                     t_logits = teacher(x)["main"].float()
             out_s = {k: v.float() for k, v in model(x).items()}
-        loss, parts = seg_loss(out_s, y, cfg, t_logits)
+        loss, parts = seg_loss(out_s, y, cfg, t_logits, wpx)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -351,6 +399,30 @@ def train_stage(
     return summary
 
 
+def _init_from(model: nn.Module, model_cfg: SegModelConfig, path: str) -> None:
+    """Load the weights of ``path`` into ``model`` (``init``, fine-tuning); a file of another
+    architecture raises :class:`~hetnav.errors.UsageError` naming it."""
+    blob = load_checkpoint(path)
+    try:
+        theirs = SegModelConfig(**blob["model_config"])
+    except (TypeError, ValueError):
+        theirs = None
+    if theirs != model_cfg:
+        raise UsageError(f"{path}: init: its model_config is not this stage's architecture")
+    load_state(model, blob["state_dict"], path)
+    model.train()
+
+
+def _init_meta(path: str) -> dict[str, Any]:
+    """What a fine-tuned stage records of the weights it started from."""
+    import hashlib
+
+    blob = load_checkpoint(path)
+    meta = {k: blob[k] for k in ("stage", "steps", "train_time_s", "train_config") if k in blob}
+    meta["sha256"] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return meta
+
+
 def train(
     data_dir: str | Path,
     out_dir: str | Path,
@@ -374,7 +446,15 @@ def train(
     except OSError as exc:
         raise UsageError(f"{out}: cannot create the run folder: {exc.strerror}") from None
     torch.set_num_threads(cfg.threads)
-    data = TrainData.load(data_dir, cfg.student.classes, progress=progress)
+    if cfg.init:  # fail before the data is loaded
+        load_checkpoint(cfg.init)
+    data = TrainData.load(
+        data_dir,
+        cfg.student.classes,
+        progress=progress,
+        small_instance_px=cfg.small_instance_px,
+        small_instance_max_weight=cfg.small_instance_max_weight,
+    )
     (out / "options.json").write_text(
         json.dumps(_options(cfg, data), indent=1, sort_keys=True) + "\n", encoding="utf-8"
     )
@@ -388,15 +468,22 @@ def train(
         )
     if stage in ("both", "student"):
         tpath = out / "teacher.pt"
-        blob = load_checkpoint(tpath)
-        if blob.get("data_manifest_sha256") != data.manifest_sha256:
-            raise UsageError(f"{tpath}: the teacher was trained on another data set")
-        teacher = model_from_checkpoint(blob, str(tpath)) if cfg.kd_weight > 0 else None
+        teacher = None
+        if cfg.kd_weight > 0 or not cfg.init:
+            blob = load_checkpoint(tpath)
+            if blob.get("data_manifest_sha256") != data.manifest_sha256:
+                raise UsageError(f"{tpath}: the teacher was trained on another data set")
+            teacher = model_from_checkpoint(blob, str(tpath)) if cfg.kd_weight > 0 else None
+        else:  # fine-tuning a student without distillation: its teacher is the init's
+            blob = load_checkpoint(cfg.init).get("teacher") or {}
         teacher_meta = {
             k: blob[k]
             for k in ("params", "macs_512x256", "steps", "train_time_s", "val_metrics")
             if k in blob
         }
+        extra = {"teacher": teacher_meta}
+        if cfg.init:
+            extra["init"] = _init_meta(cfg.init)
         summary.stages.append(
             train_stage(
                 "student",
@@ -407,7 +494,7 @@ def train(
                 teacher=teacher,
                 resume=resume,
                 progress=progress,
-                extra_meta={"teacher": teacher_meta},
+                extra_meta=extra,
             )
         )
         if export is not None:
