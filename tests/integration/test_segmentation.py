@@ -16,8 +16,6 @@ from hetnav.perception.evaluate_seg import (
 )
 from hetnav.perception.segmentation import Segmenter, default_weights_path
 
-#: instance recall the shipped weights reach on this set (54 of 56 measured)
-SHIPPED_INSTANCE_RECALL = 0.94
 #: worlds 0..N-1 of the held-out test split (4 images each), the same images as the data set's
 FIXED_TEST_WORLDS = 5
 
@@ -59,9 +57,9 @@ def test_shipped_weights_reach_the_targets_on_a_fixed_test_set(segmenter, fixed_
         assert p >= PRECISION_TARGET, f"precision {name} {p:.4f}"
     assert s.iou[s.classes.index("obstacle")] >= OBSTACLE_IOU_TARGET
     assert s.instances_total >= 10
-    # the 98 % is not reached yet (test split 94.7 %, this set 54/56): the gate holds
-    # the shipped weights to what they measure, so that a worse retrain fails
-    assert INSTANCE_RECALL_TARGET == 0.98 and s.instance_recall >= SHIPPED_INSTANCE_RECALL
+    # the 98 %: the shipped weights find 55 of these 56 (test split 633/644); the
+    # weights before the small-instance fine-tuning found 54, so such a retrain fails here
+    assert INSTANCE_RECALL_TARGET == 0.98 and s.instance_recall >= INSTANCE_RECALL_TARGET
 
 
 def test_inference_is_deterministic_and_leaves_its_input_alone(segmenter, fixed_test_set):
