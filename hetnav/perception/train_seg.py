@@ -418,7 +418,8 @@ def _init_meta(path: str) -> dict[str, Any]:
     import hashlib
 
     blob = load_checkpoint(path)
-    meta = {k: blob[k] for k in ("stage", "steps", "train_time_s", "train_config") if k in blob}
+    keys = ("stage", "steps", "train_time_s", "train_config", "val_metrics")
+    meta = {k: blob[k] for k in keys if k in blob}
     meta["sha256"] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
     return meta
 
