@@ -138,7 +138,7 @@ def test_fusion_heights_and_model_cards(report):
     heights = html.split('<table id="heights">', 1)[1].split("</table>", 1)[0]
     assert heights.count("<tr>") == 4 and "above_in_band" in heights and "25.0 %" in heights
     # the model cards' metric tables
-    assert "98.54 %" in html and "obstacle" in html  # segmentation precision
+    assert "99.01 %" in html and "obstacle" in html  # segmentation precision (road)
     assert "0.5-1.0" in html and "980922" in html  # depth error versus distance
     assert "<li>Large disparities are rarely learned." in html  # a list in the depth card
 
