@@ -231,6 +231,13 @@ def test_a_truncated_last_line_is_repaired_on_resume(reference, tmp_path):
     assert run.repaired and run.ran == 2 and _lines(out) == want
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT as a terminal's command has it. A test run started
+    in the background of a script (``cmd &``, ``nohup``) ignores SIGINT, the child would
+    inherit that, and Python then installs no KeyboardInterrupt handler at all."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(args: list[str], err: Path) -> subprocess.Popen:
     with open(err, "w", encoding="utf-8") as f:  # the child keeps its own descriptor
         return subprocess.Popen(
@@ -238,6 +245,7 @@ def _start(args: list[str], err: Path) -> subprocess.Popen:
             cwd=REPO,
             stdout=subprocess.DEVNULL,
             stderr=f,
+            preexec_fn=_default_sigint,
         )
 
 
