@@ -413,11 +413,11 @@ def _init_from(model: nn.Module, model_cfg: SegModelConfig, path: str) -> None:
     model.train()
 
 
-def _init_meta(path: str) -> dict[str, Any]:
-    """What a fine-tuned stage records of the weights it started from."""
+def _init_meta(blob: dict[str, Any], path: str) -> dict[str, Any]:
+    """What a fine-tuned stage records of the weights ``blob`` (read from ``path``) it
+    started from."""
     import hashlib
 
-    blob = load_checkpoint(path)
     keys = ("stage", "steps", "train_time_s", "train_config", "val_metrics")
     meta = {k: blob[k] for k in keys if k in blob}
     meta["sha256"] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
@@ -447,8 +447,7 @@ def train(
     except OSError as exc:
         raise UsageError(f"{out}: cannot create the run folder: {exc.strerror}") from None
     torch.set_num_threads(cfg.threads)
-    if cfg.init:  # fail before the data is loaded
-        load_checkpoint(cfg.init)
+    init_blob = load_checkpoint(cfg.init) if cfg.init else None  # fails before the data loads
     data = TrainData.load(
         data_dir,
         cfg.student.classes,
@@ -476,15 +475,15 @@ def train(
                 raise UsageError(f"{tpath}: the teacher was trained on another data set")
             teacher = model_from_checkpoint(blob, str(tpath)) if cfg.kd_weight > 0 else None
         else:  # fine-tuning a student without distillation: its teacher is the init's
-            blob = load_checkpoint(cfg.init).get("teacher") or {}
+            blob = init_blob.get("teacher") or {}
         teacher_meta = {
             k: blob[k]
             for k in ("params", "macs_512x256", "steps", "train_time_s", "val_metrics")
             if k in blob
         }
         extra = {"teacher": teacher_meta}
-        if cfg.init:
-            extra["init"] = _init_meta(cfg.init)
+        if init_blob is not None:
+            extra["init"] = _init_meta(init_blob, cfg.init)
         summary.stages.append(
             train_stage(
                 "student",
