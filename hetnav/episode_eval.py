@@ -18,6 +18,10 @@ Figures per configuration ``C``:
 * ``obstacle_error_m_C``: the mean localization error of the new obstacles (what the stack
   believed the distance to them was against the truth, :mod:`hetnav.metrics`), over the
   obstacles both ``camera`` and ``fusion`` localized, so the two are comparable.
+
+Below the figures, the table written to ``episodes.md`` has one row per episode: its world,
+seed and new obstacles (``*`` marks one in the robot's band that the LiDAR plane misses), and
+per configuration the outcome with its cause and, for a collision, what was hit.
 """
 
 from __future__ import annotations
@@ -228,7 +232,53 @@ def summarise(results: list[dict[str, Any]], configs: tuple[str, ...]) -> BenchR
         res.rows.append(Row(f"SPL {c}", fig[f"spl_mean_{c}"], "mean"))
     fig["obstacles_compared"] = len(both)
     res.figures = fig
+    res.sections.append(episode_table(results, configs, plane))
     return res
+
+
+def _cell(r: dict[str, Any] | None) -> str:
+    """One configuration's result in :func:`episode_table`."""
+    if r is None:
+        return ""
+    if r["success"]:
+        return "success"
+    text = r["outcome"] + (f" ({r['cause']})" if r["cause"] else "")
+    if r["collision"]:
+        hit = _hit_obstacle(r)
+        who = r.get("collided_with")
+        if hit is not None:
+            what = f"new {hit['kind']} #{hit['index']}"
+        elif who is None or who < 0:
+            what = "a wall"
+        else:
+            what = f"the world's obstacle #{who}"
+        text += f", hit {what}"
+    return text
+
+
+def episode_table(results: list[dict[str, Any]], configs: tuple[str, ...], plane_m: float) -> str:
+    """Markdown: one row per episode (world, seed, new obstacles), one column per
+    configuration with its outcome, cause and what a collision hit."""
+    rows: dict[tuple[str, int], dict[str, dict[str, Any]]] = {}
+    for r in results:
+        rows.setdefault((r["world"], r["seed"]), {})[r["config"]] = r
+    head = "| world | seed | new obstacles | " + " | ".join(configs) + " |\n"
+    head += "|---|---:|---|" + "---|" * len(configs) + "\n"
+    lines = []
+    for (world, seed), by_cfg in sorted(rows.items(), key=lambda kv: (kv[0][1], kv[0][0])):
+        any_r = next(iter(by_cfg.values()))
+        obs = ", ".join(
+            f"{o['kind']} #{o['index']}" + ("*" if _out_of_plane(o, plane_m) else "")
+            for o in any_r["obstacles"]
+        )
+        cells = " | ".join(_cell(by_cfg.get(c)) for c in configs)
+        lines.append(f"| {world} | {seed} | {obs} | {cells} |")
+    return (
+        "## Episodes\n\n`*`: in the robot's height band, not crossed by the LiDAR plane.\n\n"
+        + head
+        + "\n".join(lines)
+        + "\n"
+    )
 
 
 def _hit_obstacle(r: dict[str, Any]) -> dict[str, Any] | None:

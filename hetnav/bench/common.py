@@ -64,6 +64,8 @@ class BenchResult:
     rows: list[Row] = field(default_factory=list)
     figures: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: further markdown (headed tables...) written after the notes, e.g. one row per episode
+    sections: list[str] = field(default_factory=list)
 
     def table(self) -> str:
         head = "| measure | value | unit | target | status | note |\n|---|---:|---|---:|---|---|\n"
@@ -115,6 +117,8 @@ def emit(
     )
     if result.notes:
         text += "\n" + "\n".join(f"- {n}" for n in result.notes) + "\n"
+    for sec in result.sections:
+        text += "\n" + sec.rstrip("\n") + "\n"
     atomic_write(md, text)
     print(text, end="")
     if json_path:

@@ -1,0 +1,66 @@
+"""``hetnav eval episodes``'s figures and its per-episode table, from hand-made results."""
+
+from hetnav.episode_eval import summarise
+from hetnav.worldgen.spec import Obstacle
+
+LOW = Obstacle("low", 2.0, 0.0, 0.0, 0.5, 0.5, 0.12).to_dict()
+BOX = Obstacle("box", 3.0, 0.0, 0.0, 0.5, 0.5, 0.8).to_dict()
+
+
+def _ob(index, spec, err=None):
+    return {
+        "index": index,
+        "kind": spec["kind"],
+        "spec": spec,
+        "in_band": True,
+        "detected": err is not None,
+        "localization_error_m": err,
+    }
+
+
+def _r(config, seed, outcome, cause=None, collided_with=None, errs=(None, None)):
+    ok = outcome == "success"
+    return {
+        "config": config,
+        "world": "corridor-1",
+        "seed": seed,
+        "success": ok,
+        "collision": outcome == "collision",
+        "collided_with": collided_with,
+        "outcome": outcome,
+        "cause": cause,
+        "spl": 0.9 if ok else 0.0,
+        "barn_score": 0.5 if ok else 0.0,
+        "obstacles": [_ob(3, LOW, errs[0]), _ob(4, BOX, errs[1])],
+    }
+
+
+def test_the_figures_and_one_table_row_per_episode():
+    results = [
+        _r("lidar", 0, "collision", "perception_miss", collided_with=3, errs=(None, 0.1)),
+        _r("lidar", 1, "collision", "control", collided_with=-1),
+        _r("fusion", 0, "success", errs=(0.05, 0.02)),
+        _r("fusion", 1, "no_path", "planning", errs=(0.04, 0.03)),
+    ]
+    res = summarise(results, ("lidar", "fusion"))
+    f = res.figures
+    assert f["success_rate_lidar"] == 0.0 and f["success_rate_fusion"] == 0.5
+    assert f["band_collisions_lidar"] == 1  # the wall does not count
+    assert f["out_of_plane_episodes_fusion"] == 2 and f["out_of_plane_fail_rate_fusion"] == 0.5
+    (table,) = res.sections
+    lines = table.splitlines()
+    assert "| world | seed | new obstacles | lidar | fusion |" in lines
+    row0 = next(ln for ln in lines if ln.startswith("| corridor-1 | 0 |"))
+    # the low obstacle is marked as missed by the LiDAR plane, the box is not
+    assert "low #3*, box #4 |" in row0
+    assert "collision (perception_miss), hit new low #3 | success |" in row0
+    row1 = next(ln for ln in lines if ln.startswith("| corridor-1 | 1 |"))
+    assert row1.endswith("collision (control), hit a wall | no_path (planning) |")
+
+
+def test_the_table_reaches_the_written_file(tmp_path):
+    from hetnav.bench.common import emit
+
+    res = summarise([_r("fusion", 0, "success")], ("fusion",))
+    md = emit(res, json_path=None, out_dir=tmp_path, command="eval")
+    assert "## Episodes" in md.read_text()
