@@ -115,10 +115,12 @@ _HEIGHT_KEYS = (
     "obstacle_error_m",
 )
 _SOURCE_ORDER = ("trained", "noise_model", "ground_truth")
-_SENSOR_STYLE = {  # key in a fusion_eval bin -> (colour, label)
-    "camera_err_m": ("#e67e22", "camera only"),
-    "lidar_err_m": ("#2e8b57", "LiDAR only"),
-    "fused_err_m": ("#1f5fa8", "fused"),
+_SENSOR_STYLE = {  # key in a fusion_eval bin -> (colour, label, line format)
+    # LiDAR and fused errors are both about a centimetre: the LiDAR's dashed line with square
+    # markers stays visible where the fused line runs on top of it
+    "camera_err_m": ("#e67e22", "camera only", "o-"),
+    "lidar_err_m": ("#2e8b57", "LiDAR only", "s--"),
+    "fused_err_m": ("#1f5fa8", "fused", "^-"),
 }
 #: the scalars an episode page lists, with their labels
 _EPISODE_SCALARS = (
@@ -488,9 +490,9 @@ def _error_vs_distance_png(sources: dict[str, list[dict[str, Any]]]) -> bytes:
         bins = sources[name]
         d = [b["distance_m"] for b in bins]
         nan = float("nan")
-        for _key, (colour, label), s in _sensor_series(bins):
+        for _key, (colour, label, fmt), s in _sensor_series(bins):
             mean = [nan if m is None else m for m in s["mean"]]
-            ax.plot(d, mean, "o-", color=colour, label=label)
+            ax.plot(d, mean, fmt, color=colour, label=label, markerfacecolor="none")
             ax.fill_between(
                 d,
                 [nan if v is None else v for v in s["p25"]],
@@ -500,6 +502,8 @@ def _error_vs_distance_png(sources: dict[str, list[dict[str, Any]]]) -> bytes:
                 lw=0,
             )
         ax.set_xlabel("distance to the obstacle [m]")
+        # camera errors of decimetres and fused ones of millimetres: a log axis shows both
+        ax.set_yscale("log")
         ax.set_title(f"depth: {name.replace('_', ' ')}", fontsize=10)
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("range error [m] (mean, band: 25th-75th percentile)")
@@ -521,8 +525,10 @@ def _error_vs_distance_plotly(sources: dict[str, list[dict[str, Any]]]) -> Marku
     for col, name in enumerate(names, 1):
         bins = sources[name]
         d = [b["distance_m"] for b in bins]
-        for key, (colour, label), s in _sensor_series(bins):
+        for key, (colour, label, fmt), s in _sensor_series(bins):
             mean, std, lo, hi = s["mean"], s["std"], s["p25"], s["p75"]
+            dash = "dash" if "--" in fmt else "solid"
+            symbol = {"o": "circle-open", "s": "square-open", "^": "triangle-up-open"}[fmt[0]]
             group = f"{name}-{key}"
             fig.add_trace(
                 go.Scatter(
@@ -545,7 +551,8 @@ def _error_vs_distance_plotly(sources: dict[str, list[dict[str, Any]]]) -> Marku
                     x=d,
                     y=mean,
                     mode="lines+markers",
-                    line={"color": colour},
+                    line={"color": colour, "dash": dash},
+                    marker={"symbol": symbol, "size": 8},
                     name=label,
                     legendgroup=group,
                     showlegend=col == 1,
@@ -560,6 +567,7 @@ def _error_vs_distance_plotly(sources: dict[str, list[dict[str, Any]]]) -> Marku
             )
         fig.update_xaxes(title_text="distance to the obstacle [m]", row=1, col=col)
     fig.update_yaxes(title_text="range error [m]", row=1, col=1)
+    fig.update_yaxes(type="log")  # camera errors of decimetres, fused ones of millimetres
     fig.update_layout(template="plotly_white", margin={"l": 60, "r": 20, "t": 50, "b": 50})
     return _plotly_div(fig, "plot-error-vs-distance", "420px")
 
@@ -689,7 +697,7 @@ def _fusion_section(suite_dir: Path) -> dict[str, Any] | None:
             "from_suite": png is not None,
             "plot": _error_vs_distance_plotly(sources),
             "table": table,
-            "columns": [label for _, label in _SENSOR_STYLE.values()],
+            "columns": [style[1] for style in _SENSOR_STYLE.values()],
         }
     pairs: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for c in clouds:
