@@ -4,8 +4,7 @@
 * walls: triangle meshes with tiled texture coordinates (label ``wall``), visual and
   collision (static concave trimesh), chunked below PyBullet's vertex limit;
 * obstacles: one body each, a compound of its primitives (label ``obstacle``); each body maps
-  to its obstacle's index so camera frames carry instance masks. An obstacle is drawn with its
-  own texture, or with :func:`~hetnav.worldgen.textures.obstacle_grain` when it names none.
+  to its obstacle's index so camera frames carry instance masks.
 
 The robot itself is not a body: it moves kinematically and its sensors are placed from its
 pose, so no sensor ever sees or hits the robot.
@@ -27,12 +26,7 @@ from hetnav.types import Label
 from hetnav.worldgen.obstacles import obstacle_primitives
 from hetnav.worldgen.primitives import BOX, CYLINDER
 from hetnav.worldgen.spec import Obstacle, TextureSpec, Wall, WorldSpec
-from hetnav.worldgen.textures import (
-    OBSTACLE_GRAIN_LEVEL,
-    obstacle_grain,
-    render_texture,
-    texture_key,
-)
+from hetnav.worldgen.textures import render_texture, texture_key
 
 __all__ = ["Scene"]
 
@@ -235,11 +229,7 @@ class Scene:
         """
         prims = obstacle_primitives(o, index)
         c, s = math.cos(-o.yaw), math.sin(-o.yaw)
-        texture = o.texture if o.texture is not None else obstacle_grain(index)
-        scale = texture.scale_m
-        rgba = prims.rgba.copy()
-        if o.texture is None:  # the grain is multiplied in: keep the spec's mean colour
-            rgba[:, :3] = np.minimum(rgba[:, :3] / OBSTACLE_GRAIN_LEVEL, 1.0)
+        scale = o.texture.scale_m if o.texture is not None else 1.0
         types, half, radii, lengths, pos, orn = [], [], [], [], [], []
         visuals: list[int] = []
         local_meshes = []
@@ -280,7 +270,7 @@ class Scene:
                     indices=ix.tolist(),
                     normals=n.tolist(),
                     uvs=uv.tolist(),
-                    rgbaColor=rgba[k].tolist(),
+                    rgbaColor=prims.rgba[k].tolist(),
                 )
             )
         col = self.client.call(
@@ -311,9 +301,10 @@ class Scene:
             linkJointTypes=[p.JOINT_FIXED] * n_links,
             linkJointAxis=[[0, 0, 1]] * n_links,
         )
-        tex = self.texture(texture)
-        for link in range(-1, n_links):
-            self.client.call(p.changeVisualShape, uid, link, textureUniqueId=tex)
+        if o.texture is not None:
+            tex = self.texture(o.texture)
+            for link in range(-1, n_links):
+                self.client.call(p.changeVisualShape, uid, link, textureUniqueId=tex)
         self._register(uid, Label.OBSTACLE, index)
         self.obstacle_bodies[index] = uid
         self._local_vertices[index] = np.concatenate([m[0] for m in local_meshes])

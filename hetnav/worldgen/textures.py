@@ -4,9 +4,7 @@ A :class:`~hetnav.worldgen.spec.TextureSpec` names a pattern, two colours, the s
 of one texture tile and a seed. :func:`render_texture` turns it into a ``(S, S, 3) uint8``
 image, deterministic to the byte. Every pattern carries fine-grained noise as well, because
 stereo and monocular depth learning need image texture everywhere: a perfectly flat colour
-gives the photometric loss nothing to match. For the same reason an obstacle that names no
-texture of its own is not drawn flat: :func:`obstacle_grain` gives it a grey grain that keeps
-its mean colour.
+gives the photometric loss nothing to match.
 """
 
 from __future__ import annotations
@@ -17,34 +15,9 @@ import numpy as np
 
 from hetnav.worldgen.spec import TextureSpec
 
-__all__ = [
-    "OBSTACLE_GRAIN_LEVEL",
-    "TEXTURE_SIZE_PX",
-    "obstacle_grain",
-    "render_texture",
-    "texture_key",
-]
+__all__ = ["TEXTURE_SIZE_PX", "render_texture", "texture_key"]
 
 TEXTURE_SIZE_PX = 128
-
-#: Grey level of :func:`obstacle_grain`'s texture. The renderer multiplies a texture into the
-#: surface colour, so an obstacle drawn with the grain has its colour divided by this first
-#: (clipped at 1). Its grain then stays within 0.73-0.97 and is never clipped.
-OBSTACLE_GRAIN_LEVEL = 0.85
-_N_GRAINS = 8
-
-
-def obstacle_grain(index: int) -> TextureSpec:
-    """The surface grain of obstacle ``index`` when its spec names no texture.
-
-    A ``plain`` texture of grey :data:`OBSTACLE_GRAIN_LEVEL`, 1 m per tile: only the fine
-    texture every pattern carries (blotches of about 3 cm, grain of about 8 mm, 18 % and 10 %
-    contrast). Before stop 20 such obstacles were flat colours. Their interiors gave stereo
-    matching, and so the self-supervised depth net, nothing to learn from. One of eight seeds
-    by index, so neighbouring obstacles do not share a pattern.
-    """
-    g = (OBSTACLE_GRAIN_LEVEL,) * 3
-    return TextureSpec(pattern="plain", color_a=g, color_b=g, scale_m=1.0, seed=index % _N_GRAINS)
 
 
 def texture_key(t: TextureSpec) -> str:

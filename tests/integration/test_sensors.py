@@ -1,6 +1,5 @@
 """Sensors against analytic geometry."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -215,34 +214,3 @@ def test_a_vertex_on_the_eye_plane_does_not_hang_the_renderer(make_room):
         shift = fr.T_world_camera[0, 3] - (env.pose.x + env.config.camera.x_m)
         assert shift != 0.0 and abs(shift) <= 2e-3
         assert (fr.labels == Label.WALL).any()
-
-
-def test_an_untextured_obstacle_is_drawn_with_grain_in_its_own_mean_colour(make_room):
-    """Flat colours give stereo matching nothing inside an obstacle: the library's grain is
-    drawn in, and the colour is divided by the grain's level so its mean stays the spec's."""
-    from hetnav.worldgen.spec import TextureSpec
-    from hetnav.worldgen.textures import OBSTACLE_GRAIN_LEVEL, obstacle_grain
-
-    colour = (0.6, 0.3, 0.2)
-    box = Obstacle("box", 1.6, 0.0, 0.0, 0.5, 1.2, 1.4, 0.0, colour)
-    flat = TextureSpec("plain", (1.0, 1.0, 1.0), (1.0, 1.0, 1.0), seed=3)
-    faces = {}
-    for name, o in (("grain", box), ("own", dataclasses.replace(box, texture=flat))):
-        with NavEnv(make_room(obstacles=(o,))) as env:
-            env.reset()
-            fr = env.render()
-            inner = fr.instances == 0
-            inner[:, :200] = inner[:, 312:] = False  # the front face, away from its edges
-            faces[name] = fr.rgb[inner].astype(float)
-    grain, own = faces["grain"], faces["own"]
-    assert len(grain) > 2000
-    # textured: the grain multiplies the colour, so its spread is relative (a flat colour: 0)
-    mean = grain.mean(axis=0)
-    assert (grain.std(axis=0) / mean).min() > 0.03
-    # the mean colour is the spec's: the channels keep its ratios, and it is as bright as the
-    # same box under a white texture (whose grain clips above 255, hence 6 %)
-    assert mean[0] / mean[1] == pytest.approx(colour[0] / colour[1], rel=0.05)
-    assert mean[0] / mean[2] == pytest.approx(colour[0] / colour[2], rel=0.05)
-    assert np.allclose(mean, own.mean(axis=0), rtol=0.06)
-    assert obstacle_grain(0) != obstacle_grain(1)
-    assert obstacle_grain(0).color_a == (OBSTACLE_GRAIN_LEVEL,) * 3
