@@ -115,12 +115,13 @@ _HEIGHT_KEYS = (
     "obstacle_error_m",
 )
 _SOURCE_ORDER = ("trained", "noise_model", "ground_truth")
-_SENSOR_STYLE = {  # key in a fusion_eval bin -> (colour, label, line format)
-    # LiDAR and fused errors are both about a centimetre: the LiDAR's dashed line with square
-    # markers stays visible where the fused line runs on top of it
-    "camera_err_m": ("#e67e22", "camera only", "o-"),
-    "lidar_err_m": ("#2e8b57", "LiDAR only", "s--"),
-    "fused_err_m": ("#1f5fa8", "fused", "^-"),
+#: key in a fusion_eval bin -> (colour, label, matplotlib format, plotly dash, plotly marker).
+#: LiDAR and fused errors are both about a centimetre: the LiDAR's dashed line with square
+#: markers stays visible where the fused line runs on top of it.
+_SENSOR_STYLE = {
+    "camera_err_m": ("#e67e22", "camera only", "o-", "solid", "circle-open"),
+    "lidar_err_m": ("#2e8b57", "LiDAR only", "s--", "dash", "square-open"),
+    "fused_err_m": ("#1f5fa8", "fused", "^-", "solid", "triangle-up-open"),
 }
 #: the scalars an episode page lists, with their labels
 _EPISODE_SCALARS = (
@@ -490,7 +491,7 @@ def _error_vs_distance_png(sources: dict[str, list[dict[str, Any]]]) -> bytes:
         bins = sources[name]
         d = [b["distance_m"] for b in bins]
         nan = float("nan")
-        for _key, (colour, label, fmt), s in _sensor_series(bins):
+        for _key, (colour, label, fmt, _dash, _symbol), s in _sensor_series(bins):
             mean = [nan if m is None else m for m in s["mean"]]
             ax.plot(d, mean, fmt, color=colour, label=label, markerfacecolor="none")
             ax.fill_between(
@@ -525,10 +526,8 @@ def _error_vs_distance_plotly(sources: dict[str, list[dict[str, Any]]]) -> Marku
     for col, name in enumerate(names, 1):
         bins = sources[name]
         d = [b["distance_m"] for b in bins]
-        for key, (colour, label, fmt), s in _sensor_series(bins):
+        for key, (colour, label, _fmt, dash, symbol), s in _sensor_series(bins):
             mean, std, lo, hi = s["mean"], s["std"], s["p25"], s["p75"]
-            dash = "dash" if "--" in fmt else "solid"
-            symbol = {"o": "circle-open", "s": "square-open", "^": "triangle-up-open"}[fmt[0]]
             group = f"{name}-{key}"
             fig.add_trace(
                 go.Scatter(
