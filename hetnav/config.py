@@ -791,9 +791,23 @@ class FusionConfig:
     # drop camera objects in the scan plane whose returns the static map explains (the camera
     # sees an obstacle the map already holds); needs a scan and a static map
     drop_mapped: bool = False
+    # motion stereo for what the scan plane misses (hetnav.fusion.triangulation): triangulate
+    # each camera object's outline edges over its last ``triangulate_window`` camera frames
+    # and rescale its cloud onto them when an edge's sigma along the ray is within
+    # ``triangulate_max_frac`` of its range and ``triangulate_max_sigma_m``, unless the scan
+    # has returns there; off: the paper's method alone
+    triangulate: bool = False
+    triangulate_window: int = 15
+    triangulate_max_frac: float = 0.15
+    triangulate_max_sigma_m: float = 0.30
+    # bearing noise of an edge ray beyond the pixel's: the estimated pose's heading jitter
+    triangulate_heading_sigma_rad: float = 0.010
 
     def __post_init__(self) -> None:
         for f in (
+            "triangulate_max_frac",
+            "triangulate_max_sigma_m",
+            "triangulate_heading_sigma_rad",
             "grid_m",
             "radius_m",
             "roi_half_m",
@@ -811,6 +825,8 @@ class FusionConfig:
         _nonneg("process_sigma_m_per_s", self.process_sigma_m_per_s)
         _nonneg("carve_margin_m", self.carve_margin_m)
         _nonneg("static_tolerance_per_m", self.static_tolerance_per_m)
+        if self.triangulate_window < 3:
+            raise ValueError(f"triangulate_window: must be >= 3, got {self.triangulate_window}")
         if self.min_neighbors < 0 or self.cluster_min_points < 1 or self.miss_limit < 1:
             raise ValueError("min_neighbors: must be >= 0 (cluster_min_points, miss_limit >= 1)")
 

@@ -44,6 +44,13 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
 * ``FusionConfig.drop_mapped``: a camera object in the scan plane whose returns the static
   map explains, at the camera's range within two sigmas, is the map's own obstacle (a crate
   of the hall, a mapped chair) and makes no track.
+* ``FusionConfig.triangulate``: before anything else, each frame's camera objects go through
+  motion stereo (:class:`~hetnav.fusion.triangulation.OutlineCorrector`): an object whose
+  outline edges have been triangulated across frames arrives with its cloud moved there
+  along its viewing rays, and its camera measurement takes the triangulation's sigma (the
+  gates keep the depth source's), unless the scan has returns where the corrected cloud
+  is (in its bearing interval and range span): the LiDAR measures that object, and it is
+  fused as measured. The rest of the frame runs on the corrected objects.
 """
 
 from __future__ import annotations
@@ -62,10 +69,12 @@ from hetnav.fusion.measurements import (
     CameraObject,
     StaticMapFilter,
     cluster_scan,
+    complementary_correct,
     lidar_origin,
     polar_from,
     scan_points,
 )
+from hetnav.fusion.triangulation import OutlineCorrector
 from hetnav.types import LaserScan, Pose2D
 
 __all__ = [
@@ -166,19 +175,6 @@ def virtual_scan(
         [np.cos(bear + heading), np.sin(bear + heading)], axis=-1
     )
     return bins[starts][keep], pts, ranges
-
-
-def complementary_correct(
-    cloud: np.ndarray, origin_xy: np.ndarray, origin_z: float, scale: float, dbearing: float
-) -> np.ndarray:
-    """Move ``cloud (N, 3)`` along the viewing rays from the camera centre (module doc)."""
-    c, s = math.cos(dbearing), math.sin(dbearing)
-    q = np.asarray(cloud, dtype=np.float64) - [origin_xy[0], origin_xy[1], origin_z]
-    out = np.empty_like(q)
-    out[:, 0] = scale * (c * q[:, 0] - s * q[:, 1])
-    out[:, 1] = scale * (s * q[:, 0] + c * q[:, 1])
-    out[:, 2] = scale * q[:, 2]
-    return out + [origin_xy[0], origin_xy[1], origin_z]
 
 
 def carve_free_space(
@@ -312,6 +308,17 @@ class HeterogeneousFusion:
         self.tracks: list[_Track] = []
         self._next_id = 0
         self._stamp: float | None = None
+        self.outlines = (
+            OutlineCorrector(
+                config.triangulate_window,
+                config.triangulate_max_frac,
+                config.triangulate_max_sigma_m,
+                config.triangulate_heading_sigma_rad,
+                config.miss_limit,
+            )
+            if config.triangulate
+            else None
+        )
 
     # -- helpers ----------------------------------------------------------------------------
     def _R_lidar(self, n_points: int) -> np.ndarray:
@@ -375,6 +382,12 @@ class HeterogeneousFusion:
         associations: dict[int, int] = {}
 
         if objects is not None:
+            if self.outlines is not None:
+                objects = self.outlines.correct(
+                    objects, origin, pose.theta, plane, cfg.roi_half_m, cfg.camera_min_sigma_m
+                )
+                if scan is not None:
+                    objects = self._lidar_measured(objects, scan, pose, origin)
             polar = polar_from(origin, pose.theta, pts) if len(pts) else np.zeros((0, 2))
             mapped = self._mapped_returns(scan, pose, origin) if cfg.drop_mapped else None
             for obj in objects:
@@ -424,6 +437,9 @@ class HeterogeneousFusion:
                     track.ekf.update(z_l, R_l, origin, pose.theta)
                     track.lidar = True
                     track.lidar_points = lidar_pts
+                if obj.sigma_m is not None:  # triangulated: its own sigma, not the net's
+                    sigma_c = obj.sigma_m
+                    R_c = np.diag([sigma_c**2, cfg.camera_bearing_sigma_rad**2])
                 track.ekf.update(z_c, R_c, origin, pose.theta)
                 track.camera = True
                 track.camera_sigma_m = sigma_c
@@ -466,6 +482,40 @@ class HeterogeneousFusion:
         self._count_misses(updated, pose, origin, scan is not None, objects is not None)
         out = tuple(self._output(t, origin, pose.theta) for t in self.tracks)
         return FusionFrame(stamp, out, associations)
+
+    def _lidar_measured(
+        self, objects: list[CameraObject], scan: LaserScan, pose: Pose2D, origin: np.ndarray
+    ) -> list[CameraObject]:
+        """A triangulated object that the scan has returns from goes back as measured: the
+        LiDAR measures it far better, and the competitive and complementary fusion correct
+        it with them (motion stereo is for what the plane misses). The returns must lie in
+        its bearing interval, between its corrected cloud's nearest and farthest range
+        widened by three of its sigmas and 0.1 m."""
+        if not any(o.triangulated for o in objects):
+            return objects
+        _, pts = scan_points(scan, pose, self.T_base_lidar, None)
+        if not len(pts):
+            return objects
+        polar = polar_from(origin, pose.theta, pts)
+        margin = 2.0 * abs(scan.angle_increment)
+        out = []
+        for o in objects:
+            if not o.triangulated or o.measured is None:
+                out.append(o)
+                continue
+            pc = polar_from(origin, pose.theta, o.cloud[:, :2])
+            ref = float(np.median(pc[:, 1]))
+            rel = np.mod(pc[:, 1] - ref + math.pi, 2 * math.pi) - math.pi
+            prel = np.mod(polar[:, 1] - ref + math.pi, 2 * math.pi) - math.pi
+            gate = 3.0 * float(o.sigma_m or 0.0) + 0.1
+            seen = (
+                (prel >= rel.min() - margin)
+                & (prel <= rel.max() + margin)
+                & (polar[:, 0] >= pc[:, 0].min() - gate)
+                & (polar[:, 0] <= pc[:, 0].max() + gate)
+            )
+            out.append(o.measured if seen.sum() >= self.config.cluster_min_points else o)
+        return out
 
     def _mapped_returns(
         self, scan: LaserScan | None, pose: Pose2D, origin: np.ndarray

@@ -32,6 +32,7 @@ __all__ = [
     "StaticMapFilter",
     "camera_objects",
     "cluster_scan",
+    "complementary_correct",
     "lidar_origin",
     "polar_from",
     "scan_points",
@@ -175,6 +176,16 @@ class CameraObject:
     camera_xy : (2,) the camera centre, where the cloud's viewing rays start
     camera_z : height of the camera centre [m]
     instance : the label of the pixels it came from
+    edge_dirs : (2, 2) world unit directions of the horizontal viewing rays through the left
+        and right outer boundaries of the object's pixels (its outline's edges), or None
+    edge_ok : (2,) bool, which of them are the object's own edges: not cut by the image
+        border nor next to another obstacle that may hide part of it
+    edge_sigma_rad : bearing sigma of an edge ray (pixel quantisation and mask noise)
+    triangulated : the cloud was moved onto its outline triangulated across frames
+        (:mod:`hetnav.fusion.triangulation`), not left at the depth source's depth
+    sigma_m : with ``triangulated``, the range sigma of the cloud [m] (else the depth
+        source's error curve gives it)
+    measured : with ``triangulated``, the object as the depth source gave it
     """
 
     cloud: np.ndarray
@@ -185,6 +196,12 @@ class CameraObject:
     camera_xy: np.ndarray
     camera_z: float
     instance: int
+    edge_dirs: np.ndarray | None = None
+    edge_ok: np.ndarray | None = None
+    edge_sigma_rad: float = math.inf
+    triangulated: bool = False
+    sigma_m: float | None = None
+    measured: CameraObject | None = None
 
 
 def camera_objects(
@@ -219,6 +236,7 @@ def camera_objects(
         cloud = filter_cloud(world[a:b], config.grid_m, config.radius_m, config.min_neighbors)
         if len(cloud) < config.min_cloud_points:
             continue
+        dirs, ok = _edge_rays(u[a:b], v[a:b], i, inst, intrinsics, T_world_camera)
         roi = np.abs(cloud[:, 2] - plane) <= config.roi_half_m
         target = cloud[roi] if roi.any() else cloud
         z = polar_from(origin, pose.theta, target[:, :2].mean(axis=0)[None])[0]
@@ -234,6 +252,54 @@ def camera_objects(
                 camera_xy=T_world_camera[:2, 3].copy(),
                 camera_z=float(T_world_camera[2, 3]),
                 instance=i,
+                edge_dirs=dirs,
+                edge_ok=ok,
+                edge_sigma_rad=EDGE_SIGMA_PX / intrinsics.fx,
             )
         )
     return out
+
+
+#: bearing sigma of an outline edge [px]: half a pixel of quantisation plus mask noise
+EDGE_SIGMA_PX = 1.0
+
+
+def _edge_rays(
+    u: np.ndarray,
+    v: np.ndarray,
+    label: int,
+    inst: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_world_camera: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World directions ``(2, 2)`` of the horizontal rays through the outer boundary of the
+    leftmost and rightmost pixel columns of one object, and ``(2,) bool``: whether each is
+    the object's own edge (not at the image border, no other obstacle's pixel beside it)."""
+    h, w = inst.shape
+    dirs = np.zeros((2, 2))
+    ok = np.zeros(2, dtype=bool)
+    o = T_world_camera[:2, 3]
+    for k, (col, step) in enumerate(((int(u.min()), -1), (int(u.max()), 1))):
+        rows = v[u == col]
+        px = np.array([[col + 0.5 * step, float(np.median(rows))]])
+        ray = transform_points(T_world_camera, back_project(px, np.ones(1), intrinsics))[0, :2] - o
+        dirs[k] = ray / max(float(np.hypot(ray[0], ray[1])), 1e-12)
+        nb = col + step
+        if 0 <= nb < w and 0 <= col + 2 * step < w:
+            side = inst[rows, nb]
+            side2 = inst[rows, col + 2 * step]
+            ok[k] = not (((side >= 0) & (side != label)) | ((side2 >= 0) & (side2 != label))).any()
+    return dirs, ok
+
+
+def complementary_correct(
+    cloud: np.ndarray, origin_xy: np.ndarray, origin_z: float, scale: float, dbearing: float
+) -> np.ndarray:
+    """Move ``cloud (N, 3)`` along the viewing rays from the camera centre (module doc)."""
+    c, s = math.cos(dbearing), math.sin(dbearing)
+    q = np.asarray(cloud, dtype=np.float64) - [origin_xy[0], origin_xy[1], origin_z]
+    out = np.empty_like(q)
+    out[:, 0] = scale * (c * q[:, 0] - s * q[:, 1])
+    out[:, 1] = scale * (s * q[:, 0] + c * q[:, 1])
+    out[:, 2] = scale * q[:, 2]
+    return out + [origin_xy[0], origin_xy[1], origin_z]

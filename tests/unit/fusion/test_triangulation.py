@@ -1,0 +1,239 @@
+"""Motion stereo for camera-only obstacles (hetnav.fusion.triangulation)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hetnav.config import CameraConfig, FusionConfig, LidarConfig
+from hetnav.fusion.fuser import HeterogeneousFusion, complementary_correct
+from hetnav.fusion.measurements import CameraObject, camera_objects, polar_from
+from hetnav.fusion.triangulation import (
+    OutlineCorrector,
+    outline_scale,
+    triangulate_rays,
+)
+from hetnav.geometry import pose2d_to_transform
+from hetnav.types import LaserScan, OccupancyGrid, Pose2D
+
+
+def _rays_to(point, origins, noise_rad=0.0, rng=None):
+    d = np.asarray(point) - np.asarray(origins)
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    if noise_rad:
+        ang = ang + rng.normal(0.0, noise_rad, len(ang))
+    return np.stack([np.cos(ang), np.sin(ang)], axis=1)
+
+
+def test_rays_from_a_moving_camera_meet_at_the_edge():
+    origins = np.column_stack([np.linspace(0.0, 0.6, 7), np.zeros(7)])
+    edge = np.array([2.0, 0.5])
+    est = triangulate_rays(origins, _rays_to(edge, origins), 0.004)
+    assert est is not None and est.rays == 7
+    assert np.allclose(est.xy, edge, atol=1e-9)
+    assert est.chi2 == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_covariance_says_how_much_the_baseline_is_worth():
+    rng = np.random.default_rng(3)
+    origins = np.column_stack([np.linspace(0.0, 0.6, 7), np.zeros(7)])
+    wide = np.array([2.0, 0.8])  # far off the direction of travel: much parallax
+    ahead = np.array([2.0, 0.05])  # nearly straight ahead: the rays barely turn
+    s_wide = triangulate_rays(origins, _rays_to(wide, origins), 0.004).sigma_along(origins[-1])
+    s_ahead = triangulate_rays(origins, _rays_to(ahead, origins), 0.004).sigma_along(origins[-1])
+    assert s_ahead > 5 * s_wide
+    # the stated sigma is the spread of the estimate under that bearing noise
+    errs = []
+    for _ in range(300):
+        e = triangulate_rays(origins, _rays_to(wide, origins, 0.004, rng), 0.004)
+        if e is not None:
+            errs.append(np.linalg.norm(e.xy - origins[-1]) - np.linalg.norm(wide - origins[-1]))
+    assert len(errs) > 250
+    assert np.std(errs) == pytest.approx(s_wide, rel=0.25)
+
+
+def test_too_few_parallel_or_disagreeing_rays_give_nothing():
+    origins = np.column_stack([np.linspace(0.0, 0.6, 7), np.zeros(7)])
+    edge = np.array([2.0, 0.5])
+    assert triangulate_rays(origins[:2], _rays_to(edge, origins[:2]), 0.004) is None
+    # all from one place: no baseline at all
+    same = np.zeros((5, 2))
+    assert triangulate_rays(same, _rays_to(edge, same), 0.004) is None
+    # half the rays point at another place: they do not meet
+    dirs = _rays_to(edge, origins)
+    dirs[4:] = _rays_to(np.array([3.0, 1.5]), origins[4:])
+    assert triangulate_rays(origins, dirs, 0.004) is None
+    # the rays meet behind the cameras
+    assert triangulate_rays(origins, -_rays_to(edge, origins), 0.004) is None
+
+
+def test_the_outline_scale_takes_the_cloud_onto_the_triangulated_edges():
+    o, oz = np.array([0.2, 0.0]), 0.5
+    yy, zz = np.meshgrid(np.linspace(-0.4, 0.4, 21), np.linspace(0.4, 0.5, 3))
+    # a box's front: its middle 0.1 m nearer than its edges, which the net gets right in
+    # relative depth, but all of it 2.1 times too far
+    x = 1.5 - 0.1 * (1.0 - np.abs(yy.ravel()) / 0.4)
+    truth = np.column_stack([x, yy.ravel(), zz.ravel()])
+    far = complementary_correct(truth, o, oz, 2.1, 0.0)
+    origins = np.column_stack([np.linspace(-0.4, 0.2, 7), np.zeros(7)])
+    edges = [
+        triangulate_rays(origins, _rays_to(np.array([1.5, y]), origins), 0.004) for y in (0.4, -0.4)
+    ]
+    # (the cloud's range at an edge is over a band of bearings next to it, a little nearer)
+    s = outline_scale(far, o, edges)
+    assert s == pytest.approx(1 / 2.1, rel=0.02)
+    # the shape survives: the middle stays in front of the line between the edges
+    back = complementary_correct(far, o, oz, s, 0.0)
+    assert np.abs(back - truth).max() < 0.03
+    mid = np.abs(truth[:, 1]) < 0.05
+    assert (back[mid, 0] < 1.5 - 0.05).all()
+    assert outline_scale(far, o, edges[:1]) == pytest.approx(1 / 2.1, rel=0.02)
+    assert outline_scale(far, o, []) is None
+
+
+def _slab_object(
+    cam_xy, slab_x=1.5, half_w=0.4, z=(0.45, 0.52), scale=2.0, plane=0.3, lidar_xy=None
+):
+    """A floating slab the depth source puts ``scale`` times too far along the rays, with
+    the edge rays of its true ends, like :func:`camera_objects` gives them."""
+    ys = np.arange(-half_w, half_w + 1e-9, 0.04)
+    zs = np.arange(z[0], z[1] + 1e-9, 0.02)
+    yy, zz = np.meshgrid(ys, zs)
+    truth = np.column_stack([np.full(yy.size, slab_x), yy.ravel(), zz.ravel()])
+    cloud = complementary_correct(truth, np.asarray(cam_xy), 0.5, scale, 0.0)
+    roi = np.abs(cloud[:, 2] - plane) <= 0.12
+    ends = np.array([[slab_x, half_w], [slab_x, -half_w]])  # left (bearing +), right
+    c = cloud[roi] if roi.any() else cloud
+    return CameraObject(
+        cloud=cloud,
+        roi=roi,
+        z=polar_from(
+            np.asarray(cam_xy) if lidar_xy is None else np.asarray(lidar_xy),
+            0.0,
+            c[:, :2].mean(axis=0)[None],
+        )[0],
+        in_plane=bool(roi.any()),
+        depth_m=float(np.median(cloud[:, 0])),
+        camera_xy=np.asarray(cam_xy, float),
+        camera_z=0.5,
+        instance=0,
+        edge_dirs=_rays_to(ends, np.tile(cam_xy, (2, 1))),
+        edge_ok=np.array([True, True]),
+        edge_sigma_rad=1.0 / 256.0,
+    ), truth
+
+
+def test_the_corrector_puts_a_slab_the_net_put_too_far_back_where_it_is():
+    corr = OutlineCorrector(15, 0.15, 0.30, 0.0, miss_limit=6)
+    seen = []
+    for k in range(8):
+        x = 0.1 * k
+        obj, truth = _slab_object((0.2 + x, 0.0))
+        (out,) = corr.correct([obj], np.array([x + 0.2, 0.0]), 0.0, 0.3, 0.12, 0.02)
+        seen.append(out)
+    assert not seen[0].triangulated  # one view: nothing to triangulate yet
+    last = seen[-1]
+    assert last.triangulated and last.sigma_m < 0.1
+    assert np.abs(last.cloud[:, 0] - 1.5).max() < 0.05
+    # lifted back out of the scan plane the far depth smeared it into
+    assert seen[0].in_plane and not last.in_plane
+    assert last.cloud[:, 2].min() > 0.44
+
+
+def _wall_scan(x_m, lidar, pose_x):
+    ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams)
+    r = np.full(lidar.beams, np.inf)
+    front = np.abs(ang) < 0.6  # the wall within the map
+    r[front] = (x_m - pose_x - lidar.x_m) / np.cos(ang[front])
+    return LaserScan(
+        r, lidar.angle_min, lidar.angle_increment, lidar.range_min_m, lidar.range_max_m
+    )
+
+
+@pytest.mark.parametrize("triangulate", [False, True])
+def test_a_floating_slab_put_at_the_walls_depth_is_found_only_by_motion_stereo(triangulate):
+    """The failure of stop 20's overhang collisions, reduced: the net puts a slab floating
+    at the camera's height at the depth of the mapped wall behind it, which smears the cloud
+    down into the scan plane, where the map explains the returns."""
+    from hetnav.fusion.measurements import StaticMapFilter
+
+    lidar = LidarConfig(sigma_m=0.0)
+    occ = np.zeros((120, 200), bool)
+    occ[:, 120:124] = True  # a wall at x = 3.0-3.2 m across the whole map
+    grid = OccupancyGrid.from_occupancy(occ, 0.05, Pose2D(-3.0, -3.0, 0.0))
+    static = StaticMapFilter(grid, 0.15)
+    cfg = FusionConfig(drop_mapped=True, triangulate=triangulate)
+    fusion = HeterogeneousFusion(cfg, lidar, lambda r: 0.05 * r, static)
+    for k in range(8):
+        x = 0.1 * k
+        # the camera (0.2 m ahead of the base) sees the slab at 2.13x its range: at the wall
+        scale = (3.0 - 0.2 - x) / (1.5 - 0.2 - x)
+        obj, _ = _slab_object((0.2 + x, 0.0), scale=scale, lidar_xy=(x + lidar.x_m, 0.0))
+        out = fusion.update(0.2 * k, Pose2D(x, 0.0, 0.0), _wall_scan(3.0, lidar, x), [obj])
+    if not triangulate:
+        assert out.tracks == ()  # taken for the wall: the robot would drive into it
+        return
+    (t,) = out.tracks
+    assert t.camera_only
+    assert abs(t.xy[0] - 1.5) < 0.05
+    assert np.abs(t.footprint[:, 0] - 1.5).max() < 0.05
+
+
+def test_a_triangulated_object_the_lidar_sees_is_fused_as_measured():
+    """A box front the scan plane crosses: motion stereo hands it on as the net measured
+    it, and the competitive fusion puts it where the LiDAR says."""
+    lidar = LidarConfig(sigma_m=0.0)
+    fusion = HeterogeneousFusion(FusionConfig(triangulate=True), lidar, lambda r: 0.05 * r)
+    ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams)
+    for k in range(8):
+        x = 0.1 * k
+        obj, _ = _slab_object((0.2 + x, 0.0), z=(0.02, 0.5), scale=1.1, lidar_xy=(x, 0.0))
+        r = np.full(lidar.beams, np.inf)
+        hit = (np.abs((1.5 - x) * np.tan(ang)) <= 0.4) & (np.abs(ang) < math.pi / 2)
+        r[hit] = (1.5 - x) / np.cos(ang[hit])
+        scan = LaserScan(
+            r, lidar.angle_min, lidar.angle_increment, lidar.range_min_m, lidar.range_max_m
+        )
+        out = fusion.update(0.2 * k, Pose2D(x, 0.0, 0.0), scan, [obj])
+    (t,) = out.tracks
+    assert t.lidar and t.camera
+    assert abs(t.xy[0] - 1.5) < 0.02
+    # it was triangulated, and handed on as measured because the scan has returns there
+    pose, origin = Pose2D(x, 0.0, 0.0), np.array([x, 0.0])
+    (c,) = fusion.outlines.correct([obj], origin, 0.0, 0.3, 0.12, 0.02)
+    assert c.triangulated and c.measured is obj
+    assert fusion._lidar_measured([c], scan, pose, origin)[0] is obj
+    # without those returns, the corrected object stands
+    r[hit] = np.inf
+    empty = LaserScan(
+        r, lidar.angle_min, lidar.angle_increment, lidar.range_min_m, lidar.range_max_m
+    )
+    assert fusion._lidar_measured([c], empty, pose, origin)[0] is c
+
+
+def test_camera_objects_give_the_outline_edges_and_which_to_trust():
+    cam = CameraConfig(width=128, height=64)
+    K = cam.intrinsics
+    pose = Pose2D(1.0, 2.0, 0.3)
+    T_wc = pose2d_to_transform(pose.as_array()) @ cam.T_base_camera
+    depth = np.full((64, 128), 2.0)
+    inst = np.full((64, 128), -1)
+    inst[20:40, 30:50] = 0  # well inside the image
+    inst[20:40, 0:10] = 1  # cut by the left border
+    inst[20:40, 80:90] = 2
+    inst[20:40, 90:100] = 3  # touching object 2 on its right
+    objs = camera_objects(
+        depth, inst, K, T_wc, pose, LidarConfig().T_base_lidar, FusionConfig(min_neighbors=0)
+    )
+    by = {o.instance: o for o in objs}
+    assert by[0].edge_ok.tolist() == [True, True]
+    assert by[1].edge_ok.tolist() == [False, True]
+    assert by[2].edge_ok.tolist() == [True, False]
+    assert by[3].edge_ok.tolist() == [False, True]
+    # the left edge ray runs through the outer boundary of column 30, in the world frame
+    want = pose.theta - math.atan((29.5 - K.cx) / K.fx)
+    d = by[0].edge_dirs
+    assert math.atan2(d[0, 1], d[0, 0]) == pytest.approx(want, abs=1e-9)
+    want_r = pose.theta - math.atan((49.5 - K.cx) / K.fx)
+    assert math.atan2(d[1, 1], d[1, 0]) == pytest.approx(want_r, abs=1e-9)
+    assert by[0].edge_sigma_rad == pytest.approx(1.0 / K.fx)
