@@ -342,6 +342,7 @@ class _TrackerPerception(_Perception):
             static_tolerance_per_m=STATIC_TOLERANCE_PER_M,
             carve_margin_m=CARVE_MARGIN_M,
             drop_mapped=True,
+            triangulate=True,
         )
         self.use_lidar = cfg.sensors in ("lidar", "fusion")
         self.use_camera = cfg.sensors in ("camera", "fusion")
