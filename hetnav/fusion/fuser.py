@@ -382,14 +382,22 @@ class HeterogeneousFusion:
         associations: dict[int, int] = {}
 
         if objects is not None:
+            # every valid return (the map's too), for the map and motion-stereo checks
+            returns = (
+                self._returns(scan, pose, origin)
+                if cfg.drop_mapped or self.outlines is not None
+                else None
+            )
             if self.outlines is not None:
                 objects = self.outlines.correct(
                     objects, origin, pose.theta, plane, cfg.roi_half_m, cfg.camera_min_sigma_m
                 )
-                if scan is not None:
-                    objects = self._lidar_measured(objects, scan, pose, origin)
+                if returns is not None:
+                    objects = self._lidar_measured(objects, returns[0], origin, pose.theta, scan)
             polar = polar_from(origin, pose.theta, pts) if len(pts) else np.zeros((0, 2))
-            mapped = self._mapped_returns(scan, pose, origin) if cfg.drop_mapped else None
+            mapped = None
+            if cfg.drop_mapped and returns is not None and self.static is not None:
+                mapped = returns[0], self.static.explained(returns[1], returns[0][:, 0])
             for obj in objects:
                 if mapped is not None and self._is_mapped(obj, mapped, origin, pose, scan):
                     continue  # the camera sees an obstacle the map already holds
@@ -484,26 +492,28 @@ class HeterogeneousFusion:
         return FusionFrame(stamp, out, associations)
 
     def _lidar_measured(
-        self, objects: list[CameraObject], scan: LaserScan, pose: Pose2D, origin: np.ndarray
+        self,
+        objects: list[CameraObject],
+        polar: np.ndarray,
+        origin: np.ndarray,
+        heading: float,
+        scan: LaserScan,
     ) -> list[CameraObject]:
         """A triangulated object that the scan has returns from goes back as measured: the
         LiDAR measures it far better, and the competitive and complementary fusion correct
         it with them (motion stereo is for what the plane misses). The returns must lie in
         its bearing interval, between its corrected cloud's nearest and farthest range
-        widened by three of its sigmas and 0.1 m."""
+        widened by three of its sigmas and 0.1 m. ``polar (K, 2)``: every valid return's
+        range and bearing from the LiDAR."""
         if not any(o.triangulated for o in objects):
             return objects
-        _, pts = scan_points(scan, pose, self.T_base_lidar, None)
-        if not len(pts):
-            return objects
-        polar = polar_from(origin, pose.theta, pts)
         margin = 2.0 * abs(scan.angle_increment)
         out = []
         for o in objects:
-            if not o.triangulated or o.measured is None:
+            if o.measured is None:
                 out.append(o)
                 continue
-            pc = polar_from(origin, pose.theta, o.cloud[:, :2])
+            pc = polar_from(origin, heading, o.cloud[:, :2])
             ref = float(np.median(pc[:, 1]))
             rel = np.mod(pc[:, 1] - ref + math.pi, 2 * math.pi) - math.pi
             prel = np.mod(polar[:, 1] - ref + math.pi, 2 * math.pi) - math.pi
@@ -517,17 +527,16 @@ class HeterogeneousFusion:
             out.append(o.measured if seen.sum() >= self.config.cluster_min_points else o)
         return out
 
-    def _mapped_returns(
+    def _returns(
         self, scan: LaserScan | None, pose: Pose2D, origin: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(polar (K, 2), explained (K,) bool)`` of every valid return, or ``None``."""
-        if scan is None or self.static is None:
+        """``(polar (K, 2), points (K, 2) world)`` of every valid return, or ``None``."""
+        if scan is None:
             return None
         _, pts = scan_points(scan, pose, self.T_base_lidar, None)
         if not len(pts):
             return None
-        polar = polar_from(origin, pose.theta, pts)
-        return polar, self.static.explained(pts, polar[:, 0])
+        return polar_from(origin, pose.theta, pts), pts
 
     def _is_mapped(
         self,

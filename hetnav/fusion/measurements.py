@@ -181,11 +181,10 @@ class CameraObject:
     edge_ok : (2,) bool, which of them are the object's own edges: not cut by the image
         border nor next to another obstacle that may hide part of it
     edge_sigma_rad : bearing sigma of an edge ray (pixel quantisation and mask noise)
-    triangulated : the cloud was moved onto its outline triangulated across frames
-        (:mod:`hetnav.fusion.triangulation`), not left at the depth source's depth
-    sigma_m : with ``triangulated``, the range sigma of the cloud [m] (else the depth
-        source's error curve gives it)
-    measured : with ``triangulated``, the object as the depth source gave it
+    sigma_m : with ``measured``, the range sigma of the cloud [m] (else the depth source's
+        error curve gives it)
+    measured : the object as the depth source gave it, when this one's cloud was moved onto
+        its outline triangulated across frames (:mod:`hetnav.fusion.triangulation`)
     """
 
     cloud: np.ndarray
@@ -199,9 +198,13 @@ class CameraObject:
     edge_dirs: np.ndarray | None = None
     edge_ok: np.ndarray | None = None
     edge_sigma_rad: float = math.inf
-    triangulated: bool = False
     sigma_m: float | None = None
     measured: CameraObject | None = None
+
+    @property
+    def triangulated(self) -> bool:
+        """The cloud was moved onto its triangulated outline (``measured`` holds the net's)."""
+        return self.measured is not None
 
 
 def camera_objects(
@@ -275,7 +278,7 @@ def _edge_rays(
     """World directions ``(2, 2)`` of the horizontal rays through the outer boundary of the
     leftmost and rightmost pixel columns of one object, and ``(2,) bool``: whether each is
     the object's own edge (not at the image border, no other obstacle's pixel beside it)."""
-    h, w = inst.shape
+    w = inst.shape[1]
     dirs = np.zeros((2, 2))
     ok = np.zeros(2, dtype=bool)
     o = T_world_camera[:2, 3]
@@ -295,7 +298,8 @@ def _edge_rays(
 def complementary_correct(
     cloud: np.ndarray, origin_xy: np.ndarray, origin_z: float, scale: float, dbearing: float
 ) -> np.ndarray:
-    """Move ``cloud (N, 3)`` along the viewing rays from the camera centre (module doc)."""
+    """Move ``cloud (N, 3)`` along the viewing rays from the camera centre: scaled by
+    ``scale`` and turned by ``dbearing`` about it (:mod:`hetnav.fusion.fuser`'s docstring)."""
     c, s = math.cos(dbearing), math.sin(dbearing)
     q = np.asarray(cloud, dtype=np.float64) - [origin_xy[0], origin_xy[1], origin_z]
     out = np.empty_like(q)

@@ -142,6 +142,12 @@ def triangulate_rays(
     return EdgeEstimate(X, np.linalg.inv(A), n, chi2)
 
 
+def _fit(rays: list[tuple[np.ndarray, np.ndarray, float]]) -> EdgeEstimate | None:
+    """:func:`triangulate_rays` over ``(origin, direction, sigma_b)`` records."""
+    o, d, s = zip(*rays, strict=True)
+    return triangulate_rays(np.array(o), np.array(d), np.array(s))
+
+
 class OutlineTriangulator:
     """The left and right edge rays of one object over its last ``window`` camera frames."""
 
@@ -166,19 +172,11 @@ class OutlineTriangulator:
                 continue
             self._rays[k].append((o.copy(), np.asarray(edge_dirs[k], dtype=np.float64), sigma_b))
             q = self._rays[k]
-            est = triangulate_rays(
-                np.array([a for a, _, _ in q]),
-                np.array([b for _, b, _ in q]),
-                np.array([s for _, _, s in q]),
-            )
+            est = _fit(list(q))
             if est is None and len(q) >= 6:
                 # the outline changed (a part came into view, the mask grew): the recent half
                 recent = list(q)[len(q) // 2 :]
-                est = triangulate_rays(
-                    np.array([a for a, _, _ in recent]),
-                    np.array([b for _, b, _ in recent]),
-                    np.array([s for _, _, s in recent]),
-                )
+                est = _fit(recent)
                 if est is not None:
                     q.clear()
                     q.extend(recent)
@@ -216,8 +214,9 @@ def outline_scale(
     for e in edges:
         d = e.xy - o
         be = math.atan2(d[1], d[0])
-        rel = np.abs(np.mod(b - be + math.pi, 2 * math.pi) - math.pi)
-        band = max(EDGE_BAND * float(np.ptp(np.mod(b - be + math.pi, 2 * math.pi))), 1e-3)
+        wrapped = np.mod(b - be + math.pi, 2 * math.pi)
+        rel = np.abs(wrapped - math.pi)
+        band = max(EDGE_BAND * float(np.ptp(wrapped)), 1e-3)
         near = rel <= band
         if near.sum() < EDGE_MIN_POINTS:
             near = np.argsort(rel)[:EDGE_MIN_POINTS]
@@ -298,8 +297,8 @@ class OutlineCorrector:
         min_sigma_m: float,
     ) -> list[CameraObject]:
         """This frame's objects, each with its cloud on its triangulated outline where it
-        has one (``triangulated=True``, ``sigma_m`` the estimate's sigma along the ray,
-        ``measured`` the object as it came)."""
+        has one (``measured`` the object as it came, ``sigma_m`` the estimate's sigma along
+        the ray)."""
         out = []
         taken: set[int] = set()
         for obj in objects:
@@ -332,7 +331,6 @@ class OutlineCorrector:
                     roi=roi,
                     z=z,
                     in_plane=bool(roi.any()),
-                    triangulated=True,
                     sigma_m=sigma,
                     measured=obj,
                 )

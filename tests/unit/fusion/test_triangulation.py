@@ -202,13 +202,15 @@ def test_a_triangulated_object_the_lidar_sees_is_fused_as_measured():
     pose, origin = Pose2D(x, 0.0, 0.0), np.array([x, 0.0])
     (c,) = fusion.outlines.correct([obj], origin, 0.0, 0.3, 0.12, 0.02)
     assert c.triangulated and c.measured is obj
-    assert fusion._lidar_measured([c], scan, pose, origin)[0] is obj
-    # without those returns, the corrected object stands
-    r[hit] = np.inf
-    empty = LaserScan(
+    polar, _ = fusion._returns(scan, pose, origin)
+    assert fusion._lidar_measured([c], polar, origin, 0.0, scan)[0] is obj
+    # with the returns from a wall behind it instead, the corrected object stands
+    r[hit] = (3.0 - x) / np.cos(ang[hit])
+    behind = LaserScan(
         r, lidar.angle_min, lidar.angle_increment, lidar.range_min_m, lidar.range_max_m
     )
-    assert fusion._lidar_measured([c], empty, pose, origin)[0] is c
+    polar, _ = fusion._returns(behind, pose, origin)
+    assert fusion._lidar_measured([c], polar, origin, 0.0, behind)[0] is c
 
 
 def test_camera_objects_give_the_outline_edges_and_which_to_trust():
