@@ -1014,7 +1014,7 @@ class EpisodeConfig:
     oracle_range_m: float = 8.0
     lost_updates: int = 10  # consecutive AMCL updates flagged lost that end the episode
     no_path_patience_s: float = 3.0  # the robot waits this long for a path before giving up
-    recoveries: int = 2  # then clears the obstacle layer and looks again, this many times
+    recoveries: int = 2  # then clears the obstacle layer and plans afresh, this many times
     global_settle_s: float = 30.0  # amcl_global: turn in place at most this long to converge
     max_replans: int = 200
     # faults injected into the loop (hetnav.faults; a mapping of its fields is accepted too):

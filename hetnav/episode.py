@@ -43,7 +43,8 @@ A failure's ``cause`` is one of :data:`CAUSES`: ``perception_miss`` (a collision
 obstacle no belief ever lay on: at least :data:`MATCH_SHARE` of a belief's points within
 :data:`MATCH_DISTANCE_M` of its true shape), ``localization`` (the estimate was off by more
 than :data:`LOCALIZATION_FAULT_M` at the time, or by more than the room the path in force
-left, or lost), ``planning`` (no path, or the path in force ran through the true geometry),
+left, or lost), ``planning`` (no path, or the path in force ran through the true geometry
+that was hit),
 ``control`` (the path was clear and the estimate good, but the body touched geometry while
 following it), ``timeout``.
 
@@ -936,15 +937,29 @@ def run_episode(
                                 perception.reset()
                                 log.recoveries += 1
                                 no_path_since = None
-                                log.plans.append(
-                                    _plan_record(
-                                        t,
-                                        f"recovery: no path for {cfg.no_path_patience_s:g} s; "
-                                        f"cleared the obstacle layer ({n_cleared} beliefs)",
-                                        "recovery",
-                                        None,
-                                    )
+                                why = (
+                                    f"recovery: no path for {cfg.no_path_patience_s:g} s; "
+                                    f"cleared the obstacle layer ({n_cleared} beliefs)"
                                 )
+                                log.plans.append(_plan_record(t, why, "recovery", None))
+                                # and plan afresh from here, as nav2 does after clearing: the
+                                # path in force was a detour around beliefs that are gone
+                                t0 = time.perf_counter()
+                                fresh = _fresh_plan(roadmap, costmap, est, goal_xy)
+                                timer.add("planning", time.perf_counter() - t0)
+                                if fresh is not None:
+                                    path = fresh[0]
+                                    follower.set_path(path.points)
+                                    waiting = False
+                                    log.replans += 1
+                                    log.plans.append(
+                                        _plan_record(
+                                            t,
+                                            "fresh plan after the recovery",
+                                            fresh[1],
+                                            path.points,
+                                        )
+                                    )
                             else:
                                 outcome = "no_path"
                                 cause, detail = _stuck_cause(
@@ -1245,6 +1260,26 @@ def _stuck_cause(pose: Pose2D, est: Pose2D, detail: str) -> tuple[str, str]:
     return "planning", detail
 
 
+def _fresh_plan(roadmap, costmap, est: Pose2D, goal_xy: np.ndarray):
+    """``(path, planner)`` from ``est`` to the goal on the map alone (the obstacle layer
+    just cleared): on the Voronoi roadmap, which keeps the most room, else by grid A* from the
+    nearest free cell; ``None`` when neither finds one (the path in force then stays, and the
+    replanner judges it as before)."""
+    from hetnav.planning.replan import plan_on_costmap
+
+    xy = np.array([est.x, est.y])
+    try:
+        res = roadmap.plan(xy, goal_xy)
+        return res.path, res.planner
+    except PlanningError:
+        pass
+    try:
+        p, _ = plan_on_costmap(costmap, xy, goal_xy, escape_m=ESCAPE_M)
+    except PlanningError:
+        return None
+    return p, "grid_astar"
+
+
 def _collision_cause(truths, info, est, path, costmap, spec, radius_m, env) -> tuple[str, str]:
     """Why the body touched geometry (module docstring)."""
     pose: Pose2D = info["pose"]
@@ -1261,11 +1296,15 @@ def _collision_cause(truths, info, est, path, costmap, spec, radius_m, env) -> t
         what = f"mapped obstacle {owner} ({spec.obstacles[owner].kind})"
     if e > LOCALIZATION_FAULT_M:
         return "localization", f"hit {what} with the estimate {e:.2f} m off"
-    # did the path in force run through the true geometry, and by how much did it clear it?
+    # did the path in force run through what was hit, and by how much did it clear it? (the
+    # geometry that was hit only: a path that runs through something else further on, say a
+    # low obstacle nobody saw, is not why the body touched this)
     from hetnav.planning.replan import densify, remaining_path
 
     pts, _ = densify(remaining_path(path.points, np.array([est.x, est.y])), 0.05)
-    d = env.body.shapes.signed_distance(pts[: min(len(pts), 40)])
+    shapes = env.body.shapes
+    shapes = shapes.select(shapes.owner == owner)
+    d = shapes.signed_distance(pts[: min(len(pts), 40)])
     if len(d) and float(d.min()) < radius_m:
         return "planning", f"hit {what}: the path in force ran {float(d.min()):.2f} m from it"
     margin = float(d.min()) - radius_m if len(d) else math.inf

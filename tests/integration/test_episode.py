@@ -124,6 +124,15 @@ def test_blocked_corridor_ends_in_no_path(cache):
     assert "replanning failed" in log.cause_detail
     assert not log.collision and log.time_s < 60.0
     assert math.isnan(log.shortest_path_m)
+    # each recovery clears the obstacle layer and plans afresh from where the robot stands
+    # (the path in force was a detour around beliefs that are gone)
+    kinds = [p["planner"] for p in log.plans]
+    assert log.recoveries >= 1 and kinds.count("recovery") == log.recoveries
+    for k, kind in enumerate(kinds):
+        if kind == "recovery":
+            fresh = log.plans[k + 1]
+            assert fresh["reason"] == "fresh plan after the recovery"
+            assert fresh["t"] == log.plans[k]["t"] and len(fresh["points"]) >= 2
 
 
 def test_driven_into_a_wall_with_all_sensors_off_is_a_collision():
