@@ -4,6 +4,7 @@ believed about them, and the true and estimated trajectories."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,47 @@ from hetnav.report.worldplot import KIND_COLOURS
 from hetnav.worldgen.obstacles import footprint_corners
 from hetnav.worldgen.spec import Obstacle
 
-__all__ = ["plot_episode"]
+__all__ = ["episode_view", "plot_episode"]
+
+#: the picture frames the run with this much room around it [m]
+VIEW_MARGIN_M = 1.5
+
+
+def episode_view(d: dict, margin_m: float = VIEW_MARGIN_M) -> tuple[float, float, float, float]:
+    """``(x0, x1, y0, y1)`` [m]: what the picture shows. The run (start, goal, the paths, both
+    trajectories, the new obstacles and the beliefs) with ``margin_m`` around it, within the
+    map: a run through one corner of a building's map is drawn large enough to read."""
+    pts: list[np.ndarray] = []
+    for k in ("start", "goal"):
+        if d.get(k):
+            pts.append(np.asarray(d[k][:2], dtype=np.float64).reshape(1, 2))
+    for p in d.get("plans", []):
+        pts.append(np.asarray(p.get("points", []), dtype=np.float64).reshape(-1, 2))
+    traj = d.get("trajectory", {})
+    for k in ("truth", "estimate"):
+        pts.append(np.asarray(traj.get(k, []), dtype=np.float64).reshape(-1, 3)[:, :2])
+    for o in d.get("obstacles", []):
+        pts.append(footprint_corners(Obstacle.from_dict(o["spec"])))
+    for tr in d.get("tracks", []):
+        pts.append(np.asarray(tr["xy"], dtype=np.float64).reshape(1, 2))
+    allp = np.concatenate([p for p in pts if len(p)] or [np.zeros((0, 2))])
+    allp = allp[np.isfinite(allp).all(axis=1)]
+    if d.get("map_grid"):
+        from hetnav.episode import decode_map
+
+        t, res, (mx, my) = decode_map(d["map_grid"])
+        h, w = t.shape
+        bounds = (mx, mx + w * res, my, my + h * res)
+    else:
+        bounds = (-math.inf, math.inf, -math.inf, math.inf)
+    if not len(allp):
+        return bounds if math.isfinite(bounds[0]) else (0.0, 1.0, 0.0, 1.0)
+    lo, hi = allp.min(axis=0) - margin_m, allp.max(axis=0) + margin_m
+    x0, x1 = max(lo[0], bounds[0]), min(hi[0], bounds[1])
+    y0, y1 = max(lo[1], bounds[2]), min(hi[1], bounds[3])
+    if x1 <= x0 or y1 <= y0:  # the run lies off the map: show the run
+        x0, x1, y0, y1 = lo[0], hi[0], lo[1], hi[1]
+    return float(x0), float(x1), float(y0), float(y1)
 
 
 def plot_episode(log: Any, out: str | Path, *, title: str | None = None) -> Path:
@@ -109,6 +150,9 @@ def plot_episode(log: Any, out: str | Path, *, title: str | None = None) -> Path
         ax.plot(g[0], g[1], "*", color="tab:red", ms=12, label="goal")
     if d.get("collision") and len(truth):
         ax.plot(truth[-1, 0], truth[-1, 1], "X", color="red", ms=12, label="collision")
+    x0, x1, y0, y1 = episode_view(d)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
