@@ -788,6 +788,12 @@ class FusionConfig:
     # drop corrected camera points in the ROI this much nearer than their beam's return
     # (the beam crossed free space there); 0: off
     carve_margin_m: float = 0.0
+    # after the correction, a cloud the scan measured this frame keeps only the points at
+    # most this far (horizontal range from the camera) behind its farthest scan point: the
+    # scan found the object's near surface and no obstacle is deeper, so points further
+    # back are the depth's smear along the rays, or something behind that the
+    # segmentation merged with it; 0: off
+    depth_behind_lidar_m: float = 0.0
     # drop camera objects in the scan plane whose returns the static map explains (the camera
     # sees an obstacle the map already holds); needs a scan and a static map
     drop_mapped: bool = False
@@ -824,6 +830,7 @@ class FusionConfig:
             _positive(f, getattr(self, f))
         _nonneg("process_sigma_m_per_s", self.process_sigma_m_per_s)
         _nonneg("carve_margin_m", self.carve_margin_m)
+        _nonneg("depth_behind_lidar_m", self.depth_behind_lidar_m)
         _nonneg("static_tolerance_per_m", self.static_tolerance_per_m)
         if self.triangulate_window < 3:
             raise ValueError(f"triangulate_window: must be >= 3, got {self.triangulate_window}")

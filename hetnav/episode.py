@@ -103,6 +103,10 @@ STATIC_TOLERANCE_PER_M = 0.03
 #: fusion drops camera points in the scan plane's ROI this much in front of the LiDAR's
 #: return on their beam (:func:`hetnav.fusion.fuser.carve_free_space`) [m]
 CARVE_MARGIN_M = 0.10
+#: a cloud the scan measured keeps no point farther than this behind its farthest scan
+#: point (:func:`hetnav.fusion.fuser.trim_behind`; the library's deepest obstacle, a table
+#: seen end on, is about 1.3 m, and the scan sees its far legs too) [m]
+DEPTH_BEHIND_LIDAR_M = 1.0
 #: a global belief is not trusted before this many filter updates
 GLOBAL_MIN_UPDATES = 10
 #: AMCL's particle cap when tracking from the known start
@@ -342,6 +346,7 @@ class _TrackerPerception(_Perception):
             static_tolerance_m=STATIC_TOLERANCE_M,
             static_tolerance_per_m=STATIC_TOLERANCE_PER_M,
             carve_margin_m=CARVE_MARGIN_M,
+            depth_behind_lidar_m=DEPTH_BEHIND_LIDAR_M,
             drop_mapped=True,
             triangulate=True,
         )

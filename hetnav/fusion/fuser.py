@@ -41,6 +41,10 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
   lie nearer than their beam's return by more than the margin are dropped
   (:func:`carve_free_space`): the beam crossed free space there, so a depth error that
   smears the cloud toward the camera does not block a passage the LiDAR sees open.
+* ``FusionConfig.depth_behind_lidar_m > 0``: a cloud the scan measured this frame keeps
+  only the points within that much range (from the camera) behind its farthest scan point
+  (:func:`trim_behind`): a depth that smears the object along its rays, or a segment that
+  runs on into something behind it, does not stretch its footprint across a passage.
 * ``FusionConfig.drop_mapped``: a camera object in the scan plane whose returns the static
   map explains, at the camera's range within two sigmas, is the map's own obstacle (a crate
   of the hall, a mapped chair) and makes no track.
@@ -208,6 +212,19 @@ def carve_free_space(
     drop = np.zeros(len(c), dtype=bool)
     drop[np.flatnonzero(band)] = valid & (pol[:, 0] < r - margin_m)
     return c[~drop]
+
+
+def trim_behind(
+    cloud: np.ndarray, camera_xy: np.ndarray, lidar_pts: np.ndarray, depth_m: float
+) -> np.ndarray:
+    """The points of ``cloud (N, 3)`` whose horizontal range from ``camera_xy`` is at most
+    ``depth_m`` beyond that of the farthest of ``lidar_pts (M, 2)``, the scan points that
+    measured the object (``FusionConfig.depth_behind_lidar_m``)."""
+    c = np.asarray(cloud, dtype=np.float64)
+    if not len(c) or not len(lidar_pts):
+        return c
+    far = float(np.hypot(*(np.asarray(lidar_pts)[:, :2] - camera_xy).T).max())
+    return c[np.hypot(*(c[:, :2] - camera_xy).T) <= far + depth_m]
 
 
 @dataclass
@@ -452,6 +469,10 @@ class HeterogeneousFusion:
                 track.camera = True
                 track.camera_sigma_m = sigma_c
                 track.cloud = self._correct(track, obj, c_xy, z_l, origin, pose)
+                if cfg.depth_behind_lidar_m > 0 and z_l is not None:
+                    track.cloud = trim_behind(
+                        track.cloud, obj.camera_xy, lidar_pts, cfg.depth_behind_lidar_m
+                    )
                 if cfg.carve_margin_m > 0 and scan is not None:
                     track.cloud = carve_free_space(
                         track.cloud,

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from hetnav.fusion.fuser import carve_free_space
+from hetnav.fusion.fuser import carve_free_space, trim_behind
 from hetnav.types import LaserScan
 
 
@@ -39,3 +39,59 @@ def test_beams_without_a_return_carve_nothing():
         0,
         3,
     )
+
+
+def test_trim_behind_keeps_what_lies_within_the_depth_behind_the_scan():
+    cam = np.array([0.2, 0.0])
+    lidar_pts = np.array([[2.0, 0.1], [2.2, -0.1]])  # the farthest 2.0022 m from the camera
+    cloud = np.array([[2.0, 0.0, 0.3], [3.1, 0.0, 0.5], [3.3, 0.0, 0.5], [1.0, 0.0, 0.1]])
+    out = trim_behind(cloud, cam, lidar_pts, 1.0)
+    assert out.tolist() == cloud[[0, 1, 3]].tolist()
+    assert trim_behind(cloud, cam, np.zeros((0, 2)), 1.0).tolist() == cloud.tolist()
+
+
+def test_a_smear_behind_what_the_scan_measured_leaves_the_footprint():
+    """A box the scan sees at 2 m, whose cloud the depth smears 2 m back along the rays (the
+    failure of corridor-5 seed 25: a chair's footprint reaching across the corridor)."""
+    from hetnav.config import FusionConfig, LidarConfig
+    from hetnav.fusion.fuser import HeterogeneousFusion
+    from hetnav.fusion.measurements import CameraObject, polar_from
+    from hetnav.types import Pose2D
+
+    lidar = LidarConfig(sigma_m=0.0)
+    ys = np.arange(-0.2, 0.2 + 1e-9, 0.04)
+    zs = np.arange(0.02, 0.6, 0.04)
+    yy, zz = np.meshgrid(ys, zs)
+    face = np.column_stack([np.full(yy.size, 2.0), yy.ravel(), zz.ravel()])
+    cam = np.array([0.2, 0.0])
+    # the same rays, 1.1 to 2.2 times as far: a smear from 2.2 m to 4.2 m
+    smear = np.concatenate(
+        [cam.tolist() + [0.5] + (face - [0.2, 0.0, 0.5]) * s for s in (1.1, 1.4, 1.7, 2.0, 2.2)]
+    )
+    cloud = np.concatenate([face, smear])
+    m = np.abs(cloud[:, 2] - 0.3) <= 0.12
+    obj = CameraObject(
+        cloud=cloud,
+        roi=m,
+        z=polar_from(np.zeros(2), 0.0, cloud[m, :2].mean(axis=0)[None])[0],
+        in_plane=True,
+        depth_m=2.0,
+        camera_xy=cam,
+        camera_z=0.5,
+        instance=0,
+    )
+    ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams)
+    r = np.full(lidar.beams, np.inf)
+    hit = (np.abs(2.0 * np.tan(ang)) <= 0.2) & (np.abs(ang) < math.pi / 2)
+    r[hit] = 2.0 / np.cos(ang[hit])
+    scan = LaserScan(r, lidar.angle_min, lidar.angle_increment, 0.12, 12.0)
+    reach = {}
+    for depth in (0.0, 1.0):
+        fusion = HeterogeneousFusion(
+            FusionConfig(depth_behind_lidar_m=depth), lidar, lambda r: 0.3 * r
+        )
+        (t,) = fusion.update(0.0, Pose2D(0, 0, 0), scan, [obj]).tracks
+        assert t.lidar and t.camera
+        reach[depth] = float(t.footprint[:, 0].max())
+    assert reach[0.0] > 3.5  # off: the footprint runs 1.9 m behind the box's face
+    assert 2.0 <= reach[1.0] <= 3.0 + 0.05  # on: no further than 1 m behind the scan (range 1.8 m)
