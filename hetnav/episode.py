@@ -103,6 +103,12 @@ STATIC_TOLERANCE_PER_M = 0.03
 #: fusion drops camera points in the scan plane's ROI this much in front of the LiDAR's
 #: return on their beam (:func:`hetnav.fusion.fuser.carve_free_space`) [m]
 CARVE_MARGIN_M = 0.10
+#: the planners keep the body this much further from what they know (nav2's
+#: footprint_padding): AMCL's estimate errs by a few centimetres and pure pursuit strays
+#: about as much off a path's corners, so a path that clears an obstacle by less is not safe.
+#: The price: a passage narrower than 2 (radius + padding) plus a cell's diagonal, about
+#: 0.67 m, is closed to them (new obstacles leave 1.0 m where the world has room) [m]
+FOOTPRINT_PADDING_M = 0.05
 #: a cloud the scan measured keeps no point farther than this behind its farthest scan
 #: point (:func:`hetnav.fusion.fuser.trim_behind`; the library's deepest obstacle, a table
 #: seen end on, is about 1.3 m, and the scan sees its far legs too) [m]
@@ -736,7 +742,7 @@ def run_episode(
     models = _load_models(cfg, models)
 
     # 2. the global plan on the Voronoi roadmap
-    pcfg = PlannerConfig(robot_radius_m=rc.radius_m)
+    pcfg = PlannerConfig(robot_radius_m=rc.radius_m, footprint_padding_m=FOOTPRINT_PADDING_M)
     costmap = Costmap(grid, pcfg)
     start_xy = np.array([spec.start.x, spec.start.y])
     goal_xy = np.array([spec.goal.x, spec.goal.y])
