@@ -111,7 +111,7 @@ CARVE_MARGIN_M = 0.10
 FOOTPRINT_PADDING_M = 0.05
 #: a cloud the scan measured keeps no point farther than this behind its farthest scan
 #: point (:func:`hetnav.fusion.fuser.trim_behind`; the library's deepest obstacle, a table
-#: seen end on, is about 1.3 m, and the scan sees its far legs too) [m]
+#: seen end on, is about 1.3 m, and the scan often sees its far legs as well) [m]
 DEPTH_BEHIND_LIDAR_M = 1.0
 #: a global belief is not trusted before this many filter updates
 GLOBAL_MIN_UPDATES = 10
