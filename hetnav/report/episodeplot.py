@@ -21,6 +21,16 @@ __all__ = ["episode_view", "plot_episode"]
 VIEW_MARGIN_M = 1.5
 
 
+def _map_extent(d: dict) -> tuple[float, float, float, float] | None:
+    """``(x0, x1, y0, y1)`` [m] of the log's map, or ``None`` without one."""
+    if not d.get("map_grid"):
+        return None
+    g = d["map_grid"]
+    h, w = (int(v) for v in g["shape"])
+    res, (x0, y0) = float(g["resolution"]), (float(v) for v in g["origin"])
+    return x0, x0 + w * res, y0, y0 + h * res
+
+
 def episode_view(d: dict, margin_m: float = VIEW_MARGIN_M) -> tuple[float, float, float, float]:
     """``(x0, x1, y0, y1)`` [m]: what the picture shows. The run (start, goal, the paths, both
     trajectories, the new obstacles and the beliefs) with ``margin_m`` around it, within the
@@ -40,14 +50,7 @@ def episode_view(d: dict, margin_m: float = VIEW_MARGIN_M) -> tuple[float, float
         pts.append(np.asarray(tr["xy"], dtype=np.float64).reshape(1, 2))
     allp = np.concatenate([p for p in pts if len(p)] or [np.zeros((0, 2))])
     allp = allp[np.isfinite(allp).all(axis=1)]
-    if d.get("map_grid"):
-        from hetnav.episode import decode_map
-
-        t, res, (mx, my) = decode_map(d["map_grid"])
-        h, w = t.shape
-        bounds = (mx, mx + w * res, my, my + h * res)
-    else:
-        bounds = (-math.inf, math.inf, -math.inf, math.inf)
+    bounds = _map_extent(d) or (-math.inf, math.inf, -math.inf, math.inf)
     if not len(allp):
         return bounds if math.isfinite(bounds[0]) else (0.0, 1.0, 0.0, 1.0)
     lo, hi = allp.min(axis=0) - margin_m, allp.max(axis=0) + margin_m

@@ -6,8 +6,10 @@ import math
 
 import numpy as np
 
-from hetnav.fusion.fuser import carve_free_space, trim_behind
-from hetnav.types import LaserScan
+from hetnav.config import FusionConfig, LidarConfig
+from hetnav.fusion.fuser import HeterogeneousFusion, carve_free_space, trim_behind
+from hetnav.fusion.measurements import CameraObject, polar_from
+from hetnav.types import LaserScan, Pose2D
 
 
 def _scan(range_m: float) -> LaserScan:
@@ -53,11 +55,6 @@ def test_trim_behind_keeps_what_lies_within_the_depth_behind_the_scan():
 def test_a_smear_behind_what_the_scan_measured_leaves_the_footprint():
     """A box the scan sees at 2 m, whose cloud the depth smears 2 m back along the rays (the
     failure of corridor-5 seed 25: a chair's footprint reaching across the corridor)."""
-    from hetnav.config import FusionConfig, LidarConfig
-    from hetnav.fusion.fuser import HeterogeneousFusion
-    from hetnav.fusion.measurements import CameraObject, polar_from
-    from hetnav.types import Pose2D
-
     lidar = LidarConfig(sigma_m=0.0)
     ys = np.arange(-0.2, 0.2 + 1e-9, 0.04)
     zs = np.arange(0.02, 0.6, 0.04)
