@@ -7,11 +7,17 @@ from pathlib import Path
 
 import pytest
 
-from hetnav.testing import load_hypothesis_profile
+from hetnav.testing import keep_fault_handler, load_hypothesis_profile
 from hetnav.types import Pose2D
 from hetnav.worldgen.spec import Extent, GeneratorInfo, Obstacle, Wall, WorldSpec
 
 load_hypothesis_profile("dev")
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config) -> None:
+    keep_fault_handler()
+
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"

@@ -2,7 +2,7 @@
 
 There is no global connection: every call passes ``physicsClientId``. :class:`BulletClient`
 binds the id so callers write ``client.call(p.rayTestBatch, ...)`` and closes it exactly once
-(explicitly, as a context manager, or when garbage collected).
+(explicitly, as a context manager, or when garbage collected before interpreter exit).
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -91,4 +92,7 @@ class BulletClient:
         self.close()
 
     def __del__(self) -> None:
-        self.close()
+        # At interpreter exit PyBullet's module may already be torn down: the process ends
+        # the connection itself then, and calling into a finalized extension can crash.
+        if not sys.is_finalizing():
+            self.close()

@@ -4,6 +4,7 @@ resuming after SIGINT and SIGKILL, and retrying a failed episode."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import os
 import signal
@@ -461,28 +462,49 @@ def test_a_disk_that_fills_during_the_run_keeps_every_line_written(
     assert _lines(out) == want
 
 
+def _ray_installed() -> bool:
+    """Whether the optional ``ray`` extra is installed, without importing it here."""
+    return importlib.util.find_spec("ray") is not None
+
+
+# Ray runs in a child process, never in the test process: a process that has started and
+# shut down Ray's core worker may crash at interpreter exit (ray-project/ray#31145), which
+# would fail the whole test run after every test has passed.
+
+
 @pytest.mark.slow
 def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path):
-    pytest.importorskip("ray", reason="Ray is the optional `ray` extra")
+    if not _ray_installed():
+        pytest.skip("Ray is the optional `ray` extra")
     path, want = reference
     out = tmp_path / "ray"
-    run = run_suite(load_suite(path), out, workers=2, backend="ray", progress=False)
-    assert run.ok == 4 and _lines(out) == want
-
-
-def test_ray_absent_or_unreachable_is_a_one_line_error(reference, tmp_path, capsys):
-    path, _ = reference
-    try:
-        import ray  # noqa: F401
-
-        args = ["--address", "127.0.0.1:9"]  # nothing listens there
-    except ImportError:
-        args = []
-    rc = main(
-        ["suite", str(path), "--out", str(tmp_path / "r"), "--backend", "ray", "--quiet", *args]
+    args = ["suite", str(path), "--out", str(out), "--workers", "2", "--backend", "ray"]
+    r = subprocess.run(
+        [sys.executable, "-m", "hetnav.cli", *args, "--quiet"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
     )
-    err = capsys.readouterr().err
-    assert rc == 2 and err.count("\n") == 1 and "Ray" in err
+    assert r.returncode == 0, r.stderr
+    assert _lines(out) == want
+
+
+def test_ray_absent_or_unreachable_is_a_one_line_error(reference, tmp_path):
+    path, _ = reference
+    # nothing listens on port 9; without Ray the backend itself is the error
+    args = ["--address", "127.0.0.1:9"] if _ray_installed() else []
+    r = subprocess.run(
+        [sys.executable, "-m", "hetnav.cli", "suite", str(path), "--out", str(tmp_path / "r")]
+        + ["--backend", "ray", "--quiet", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Ray" in r.stderr, r.stderr
 
 
 def test_the_paper_experiment_writes_what_the_report_reads(tmp_path):
