@@ -808,6 +808,9 @@ class FusionConfig:
     triangulate_max_sigma_m: float = 0.30
     # bearing noise of an edge ray beyond the pixel's: the estimated pose's heading jitter
     triangulate_heading_sigma_rad: float = 0.010
+    # with ``triangulate``: the objects' horizontal rims too (a slab's underside, a box's
+    # base), which range what is straight ahead, where the vertical edges have no parallax
+    triangulate_rims: bool = True
 
     def __post_init__(self) -> None:
         for f in (

@@ -50,11 +50,13 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
   of the hall, a mapped chair) and makes no track.
 * ``FusionConfig.triangulate``: before anything else, each frame's camera objects go through
   motion stereo (:class:`~hetnav.fusion.triangulation.OutlineCorrector`): an object whose
-  outline edges have been triangulated across frames arrives with its cloud moved there
-  along its viewing rays, and its camera measurement takes the triangulation's sigma (the
-  gates keep the depth source's), unless the scan has returns where the corrected cloud
-  is (in its bearing interval and range span): the LiDAR measures that object, and it is
-  fused as measured. The rest of the frame runs on the corrected objects.
+  outline edges (and, with ``triangulate_rims``, its horizontal rims) have been triangulated
+  across frames arrives with its cloud moved there along its viewing rays, and its camera
+  measurement, its test against the map (``drop_mapped``) and its claim on scan points take
+  the triangulation's sigma (the association gate keeps the depth source's), unless the scan
+  has returns where the corrected cloud is (in its bearing interval and range span): the
+  LiDAR measures that object, and it is fused as measured. The rest of the frame runs on the
+  corrected objects.
 """
 
 from __future__ import annotations
@@ -332,6 +334,7 @@ class HeterogeneousFusion:
                 config.triangulate_max_sigma_m,
                 config.triangulate_heading_sigma_rad,
                 config.miss_limit,
+                rims=config.triangulate_rims,
             )
             if config.triangulate
             else None
@@ -571,16 +574,24 @@ class HeterogeneousFusion:
         returns inside its bearing interval and range gate (those
         :meth:`_claim_for_object` would claim) are at least two, the map explains every one
         of them, and their median range agrees with the camera's within two of its sigmas
-        (plus 0.1 m). A return far behind the camera's estimate does not make the object
-        the map's: the camera may see something nearer that the plane does not cross."""
+        (plus 0.1 m; a triangulated object's sigma is its own). A return far behind the
+        camera's estimate does not make the object the map's: the camera may see something
+        nearer that the plane does not cross."""
         if not obj.in_plane:
             return False
         polar, explained = mapped
         inside = self._claim_for_object(obj, origin, pose, polar, scan)
         if inside.sum() < 2 or not explained[inside].all():
             return False
-        _, sigma = self._R_camera(float(obj.z[0]))
+        sigma = self._range_sigma(obj)
         return bool(abs(float(np.median(polar[inside, 0])) - obj.z[0]) <= 2.0 * sigma + 0.1)
+
+    def _range_sigma(self, obj: CameraObject) -> float:
+        """The range sigma of a camera object: a triangulated one's own, else the depth
+        source's at its range."""
+        if obj.sigma_m is not None:
+            return float(obj.sigma_m)
+        return self._R_camera(float(obj.z[0]))[1]
 
     def _bins(self, bearing: np.ndarray) -> np.ndarray:
         return beam_bins(self.lidar, bearing)
@@ -609,7 +620,7 @@ class HeterogeneousFusion:
         # bearings relative to the object's centre bearing, so intervals never wrap
         rel = np.mod(pb[:, 1] - obj.z[1] + math.pi, 2 * math.pi) - math.pi
         lo, hi = rel.min() - margin, rel.max() + margin
-        _, sigma = self._R_camera(float(obj.z[0]))
+        sigma = self._range_sigma(obj)
         extent = float(pb[:, 0].max() - pb[:, 0].min())
         gate = 3.0 * sigma + extent + 0.1
         prel = np.mod(polar[:, 1] - obj.z[1] + math.pi, 2 * math.pi) - math.pi

@@ -165,6 +165,18 @@ def cluster_scan(
 
 
 @dataclass(frozen=True)
+class RimRays:
+    """Rays through one horizontal rim of an object's outline (``CameraObject.rims``), from
+    the camera centre: ``dirs (M, 2)`` world unit directions of their horizontal parts and
+    ``slopes (M,)`` their rise per metre of horizontal range (negative below the camera),
+    ordered by image column. A rim at height ``h`` relative to the camera lies at horizontal
+    range ``h / slope`` along each ray."""
+
+    dirs: np.ndarray
+    slopes: np.ndarray
+
+
+@dataclass(frozen=True)
 class CameraObject:
     """One obstacle seen by the camera, its filtered cloud in the world frame.
 
@@ -181,6 +193,13 @@ class CameraObject:
     edge_ok : (2,) bool, which of them are the object's own edges: not cut by the image
         border nor next to another obstacle that may hide part of it
     edge_sigma_rad : bearing sigma of an edge ray (pixel quantisation and mask noise)
+    pixel_rad : the angle one pixel spans [rad]
+    rims : the rays through the object's lower and upper outline, ``(bottom, top)``, each a
+        :class:`RimRays` or None: per image column, the ray through the outer boundary of
+        its lowest (highest) pixel, where that boundary is the object's own (not the image
+        border, no other obstacle's pixel next to it) and at least ``RIM_MIN_PX`` pixels off
+        the camera's horizon. Motion stereo triangulates their height
+        (:class:`~hetnav.fusion.triangulation.RimTriangulator`)
     sigma_m : with ``measured``, the range sigma of the cloud [m] (else the depth source's
         error curve gives it)
     measured : the object as the depth source gave it, when this one's cloud was moved onto
@@ -198,6 +217,8 @@ class CameraObject:
     edge_dirs: np.ndarray | None = None
     edge_ok: np.ndarray | None = None
     edge_sigma_rad: float = math.inf
+    pixel_rad: float = 0.0
+    rims: tuple[RimRays | None, RimRays | None] = (None, None)
     sigma_m: float | None = None
     measured: CameraObject | None = None
 
@@ -258,6 +279,8 @@ def camera_objects(
                 edge_dirs=dirs,
                 edge_ok=ok,
                 edge_sigma_rad=EDGE_SIGMA_PX / intrinsics.fx,
+                pixel_rad=1.0 / intrinsics.fy,
+                rims=_rim_rays(u[a:b], v[a:b], i, inst, intrinsics, T_world_camera),
             )
         )
     return out
@@ -265,6 +288,47 @@ def camera_objects(
 
 #: bearing sigma of an outline edge [px]: half a pixel of quantisation plus mask noise
 EDGE_SIGMA_PX = 1.0
+#: a rim ray this close to the camera's horizon [px] says little about range: left out
+RIM_MIN_PX = 3.0
+
+
+def _rim_rays(
+    u: np.ndarray,
+    v: np.ndarray,
+    label: int,
+    inst: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_world_camera: np.ndarray,
+) -> tuple[RimRays | None, RimRays | None]:
+    """``CameraObject.rims`` of one object's pixels ``(u, v)``."""
+    h = inst.shape[0]
+    cols, at = np.unique(u, return_inverse=True)
+    low = np.full(len(cols), -1, dtype=np.int64)
+    high = np.full(len(cols), h, dtype=np.int64)
+    np.maximum.at(low, at, v)
+    np.minimum.at(high, at, v)
+    o = T_world_camera[:3, 3]
+    out: list[RimRays | None] = []
+    for rows, step in ((low, 1), (high, -1)):
+        ok = np.ones(len(cols), dtype=bool)
+        for k in (1, 2):  # the two rows beyond the rim: inside the image, no other obstacle
+            nb = rows + k * step
+            inside = (nb >= 0) & (nb < h)
+            ok &= inside
+            nb_lab = inst[np.clip(nb, 0, h - 1), cols]
+            ok &= (nb_lab < 0) | (nb_lab == label)
+        if not ok.any():
+            out.append(None)
+            continue
+        px = np.stack([cols[ok].astype(np.float64), rows[ok] + 0.5 * step], axis=-1)
+        d = transform_points(T_world_camera, back_project(px, np.ones(len(px)), intrinsics)) - o
+        hor = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+        slopes = d[:, 2] / hor
+        keep = np.abs(slopes) >= RIM_MIN_PX / intrinsics.fy
+        out.append(
+            RimRays(d[keep, :2] / hor[keep, None], slopes[keep]) if keep.sum() >= 2 else None
+        )
+    return out[0], out[1]
 
 
 def _edge_rays(

@@ -32,14 +32,38 @@ used only when ``sigma_along`` is small against its range. The rays must also ag
 (``chi^2 = sum_i w_i e_i^2`` within ``3^2`` per degree of freedom, ``N - 2`` of them) and the
 point must lie in front of every camera centre.
 
+Rims
+----
+An object straight ahead gives its vertical edges almost no parallax, and an overhang as wide
+as the view has none in the image. Its horizontal rims still do: the lower (upper) boundary of
+the object's pixels in each column is a ray that rises ``s`` per metre of horizontal range, so
+a rim at height ``h`` relative to the camera lies at range ``rho = h / s`` along it. ``h`` is
+unknown but one number for a straight horizontal rim (a slab's underside, a table's edge, a
+box's base on the floor), and the robot's motion fixes it: with the wrong ``h`` the rim seen
+in the latest frame, put at ``h / s`` along its rays, does not lie where each earlier frame saw
+it. :class:`RimTriangulator` takes, for each earlier frame ``i``, up to ``RIM_COLUMNS`` points
+``P = o + (h / s) d`` of the latest frame's rim, their bearing ``beta`` and range ``|P - o_i|``
+from that frame's camera centre, and the range that frame's rim has at ``beta``,
+``h / s_i(beta)`` (interpolated over its columns; points outside its bearings are left out;
+``RIM_EARLIER`` earlier frames, spread over the window).
+The residual ``e = |P - o_i| - h / s_i(beta)`` has the standard deviation ``sigma_e`` of the two
+ranges' pixel errors (``rho^2 / |h|`` per unit of slope, ``RIM_SIGMA_PX`` pixels of it) and of
+the camera centres' (``RIM_POSITION_SIGMA_M``). ``chi^2(h) = sum (e / sigma_e)^2`` is searched
+over ``|h|`` on a log grid from ``RIM_HEIGHT_RANGE_M``, the minimum refined by a parabola, and
+``sigma_h = sqrt(2 / chi2''(h))``. The rim is triangulated when the minimum lies inside the
+grid, the rays agree (``chi^2`` within ``CHI2_PER_DOF`` per degree of freedom) and at least
+``RIM_MIN_FRAMES`` frames took part; its estimate is the point at the latest frame's middle
+column, with ``sigma_along = sqrt((rho sigma_h / h)^2 + (rho^2 / |h| sigma_s)^2)``. A rim that
+is not at one height (a chair's legs and seat) disagrees and gives nothing.
+
 Using it
 --------
 :class:`OutlineCorrector` runs before fusion, on the camera objects of each frame. It follows
 each object from frame to frame by bearing overlap seen from the camera centre (the viewing
-rays are right even where the depth is not, so a cloud put at the wrong depth still covers
-the right bearings) and collects its edge rays. Once an edge is triangulated well enough it
-hands fusion the object with its cloud rescaled along the viewing rays about the camera
-centre (the complementary correction's move, :func:`complementary_correct`) by one factor,
+rays are right even where the depth is not, so a cloud put at the wrong depth still covers the
+right bearings) and collects its edge rays and its rims. Once an edge or a rim is triangulated
+well enough it hands fusion the object with its cloud rescaled along the viewing rays about the
+camera centre (the complementary correction's move, :func:`complementary_correct`) by one factor,
 :func:`outline_scale`: the edges' triangulated ranges over the cloud's own ranges at the
 edges' bearings. Monocular depth errs in scale, so the net keeps what it is good at, the
 object's shape in relative depth (a box's near corner stays in front of the line between its
@@ -57,12 +81,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hetnav.fusion.measurements import CameraObject, complementary_correct, polar_from
+from hetnav.fusion.measurements import CameraObject, RimRays, complementary_correct, polar_from
 
 __all__ = [
     "EdgeEstimate",
     "OutlineCorrector",
     "OutlineTriangulator",
+    "RimTriangulator",
     "outline_scale",
     "triangulate_rays",
 ]
@@ -73,6 +98,21 @@ CHI2_PER_DOF = 9.0
 EDGE_BAND = 0.1
 #: ... and at least this many points, the nearest in bearing
 EDGE_MIN_POINTS = 5
+
+
+#: rims: points of the latest frame's rim compared with each earlier frame
+RIM_COLUMNS = 7
+#: ... the pixel error of a rim's boundary [px] ...
+RIM_SIGMA_PX = 1.0
+#: ... the error of a camera centre relative to another's (the pose estimate's) [m] ...
+RIM_POSITION_SIGMA_M = 0.02
+#: ... the rim heights relative to the camera searched [m] ...
+RIM_HEIGHT_RANGE_M = (0.02, 3.0)
+#: ... the frames a rim needs, and the earlier ones it is compared with (spread over them)
+RIM_MIN_FRAMES = 4
+RIM_EARLIER = 6
+#: heights searched on the log grid
+RIM_GRID = 40
 
 
 @dataclass(frozen=True)
@@ -196,6 +236,114 @@ class OutlineTriangulator:
         return out
 
 
+class RimTriangulator:
+    """One horizontal rim of one object over its last ``window`` camera frames (module
+    docstring, "Rims"). ``estimate`` holds the last good triangulation: the obstacle is
+    static, so a frame that gives none keeps it."""
+
+    def __init__(self, window: int, pixel_rad: float) -> None:
+        self._frames: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=window)
+        self.sigma_s = RIM_SIGMA_PX * pixel_rad
+        self.estimate: EdgeEstimate | None = None
+        self.height_m: float | None = None
+
+    def add(self, origin_xy: np.ndarray, rim: RimRays | None) -> None:
+        """One frame's camera centre and rim (None: not seen as its own this frame)."""
+        if rim is None or len(rim.slopes) < 2:
+            return
+        o = np.asarray(origin_xy, dtype=np.float64).copy()
+        sign = np.sign(np.median(rim.slopes))
+        keep = np.sign(rim.slopes) == sign
+        if keep.sum() < 2:
+            return
+        if self._frames and np.sign(self._frames[-1][2][0]) != sign:
+            self._frames.clear()  # the rim crossed the horizon: not the same rim any more
+        self._frames.append((o, rim.dirs[keep], rim.slopes[keep]))
+        est = self._fit()
+        if est is not None:
+            self.estimate, self.height_m = est
+
+    def _pairs(self):
+        """The latest frame's sampled columns and, per earlier frame, what it needs."""
+        o_j, d_j, s_j = self._frames[-1]
+        # the middle of its columns: seen from farther back, a point near the rim's ends
+        # falls outside the rim for heights beyond the true one
+        m = len(s_j)
+        idx = np.unique(np.linspace(0.2 * (m - 1), 0.8 * (m - 1), RIM_COLUMNS).round().astype(int))
+        earlier = []
+        frames = list(self._frames)[:-1]
+        pick = np.unique(np.linspace(0, len(frames) - 1, min(RIM_EARLIER, len(frames))).round())
+        for o_i, d_i, s_i in (frames[int(k)] for k in pick):
+            ref = math.atan2(*d_i[len(d_i) // 2][::-1])
+            b_i = np.mod(np.arctan2(d_i[:, 1], d_i[:, 0]) - ref + math.pi, 2 * math.pi) - math.pi
+            order = np.argsort(b_i)
+            earlier.append((o_i, ref, b_i[order], 1.0 / s_i[order]))
+        return o_j, d_j[idx], 1.0 / s_j[idx], earlier
+
+    def _chi2(self, h: np.ndarray, parts) -> tuple[np.ndarray, np.ndarray]:
+        """``chi^2`` and the points it holds for each height of ``h (G,)``."""
+        o_j, d_j, inv_j, earlier = parts
+        h = np.asarray(h, dtype=np.float64)[:, None]
+        rho_j = h * inv_j  # (G, C)
+        P = o_j + rho_j[..., None] * d_j  # (G, C, 2)
+        var_j = (rho_j**2 / np.abs(h) * self.sigma_s) ** 2 + 2 * RIM_POSITION_SIGMA_M**2
+        total = np.zeros(len(h))
+        n = np.zeros(len(h))
+        for o_i, ref, b_i, inv_i in earlier:
+            q = P - o_i
+            beta = np.mod(np.arctan2(q[..., 1], q[..., 0]) - ref + math.pi, 2 * math.pi) - math.pi
+            ok = (beta >= b_i[0]) & (beta <= b_i[-1])
+            rho_i = h * np.interp(beta, b_i, inv_i)
+            e = np.hypot(q[..., 0], q[..., 1]) - rho_i
+            var = var_j + (rho_i**2 / np.abs(h) * self.sigma_s) ** 2
+            total += np.where(ok, e**2 / var, 0.0).sum(axis=1)
+            n += ok.sum(axis=1)
+        return total, n
+
+    def _fit(self) -> tuple[EdgeEstimate, float] | None:
+        if len(self._frames) < RIM_MIN_FRAMES:
+            return None
+        parts = self._pairs()
+        sign = float(np.sign(1.0 / parts[2][0]))
+        lo, hi = RIM_HEIGHT_RANGE_M
+        grid = sign * np.geomspace(lo, hi, RIM_GRID)
+        chi2s, n = self._chi2(grid, parts)
+        if n.max() < 2 * RIM_MIN_FRAMES:
+            return None
+        # like with like: a height that puts points outside an earlier view is judged by the
+        # mean over the points it keeps (it must keep half of them)
+        c = chi2s * n.max() / np.maximum(n, 1.0)
+        c[n < 0.5 * n.max()] = np.inf
+        k = int(np.argmin(c))
+        if not np.isfinite(c[k - 1 : k + 2]).all():
+            return None
+        if k == 0 or k == len(grid) - 1:
+            return None  # no minimum inside the heights searched
+        h0, h1, h2 = grid[k - 1 : k + 2]
+        c0, c1, c2 = c[k - 1 : k + 2]
+        # the parabola through the three points about the minimum (unequally spaced)
+        d01, d12 = (c1 - c0) / (h1 - h0), (c2 - c1) / (h2 - h1)
+        curv = 2.0 * (d12 - d01) / (h2 - h0)  # its second derivative
+        if curv <= 0:
+            return None
+        h = float(0.5 * (h0 + h1) - d01 / curv)  # where its slope is zero
+        chi2_a, m_a = self._chi2(np.array([h]), parts)
+        chi2, m = float(chi2_a[0]), int(m_a[0])
+        if m < 2 * RIM_MIN_FRAMES or chi2 > CHI2_PER_DOF * (m - 1):
+            return None
+        sigma_h = math.sqrt(2.0 / curv)
+        if sigma_h >= abs(h):
+            return None  # the rays fit any height: no baseline across them
+        o_j, d_j, inv_j, _ = parts
+        mid = len(inv_j) // 2
+        rho = h * float(inv_j[mid])
+        d = d_j[mid]
+        sigma_along = math.hypot(rho * sigma_h / abs(h), rho**2 / abs(h) * self.sigma_s)
+        nrm = np.array([-d[1], d[0]])
+        cov = sigma_along**2 * np.outer(d, d) + (rho * self.sigma_s) ** 2 * np.outer(nrm, nrm)
+        return EdgeEstimate(o_j + rho * d, cov, m, chi2), h
+
+
 def outline_scale(
     cloud: np.ndarray, origin_xy: np.ndarray, edges: list[EdgeEstimate]
 ) -> float | None:
@@ -239,6 +387,7 @@ def _bearing_interval(origin_xy: np.ndarray, cloud: np.ndarray, ref: float) -> t
 class _Outline:
     tri: OutlineTriangulator
     cloud: np.ndarray  # the object's latest cloud as measured (its bearings are right)
+    rims: tuple[RimTriangulator, RimTriangulator] | None = None  # bottom, top
     misses: int = 0
 
 
@@ -254,6 +403,7 @@ class OutlineCorrector:
     miss_limit : frames an object may go unseen before its rays are forgotten
     min_overlap : bearing overlap, as a share of the narrower interval, that makes an
         object of this frame the same as one of the last
+    rims : triangulate the objects' horizontal rims too (:class:`RimTriangulator`)
     """
 
     def __init__(
@@ -264,8 +414,10 @@ class OutlineCorrector:
         heading_sigma_rad: float,
         miss_limit: int,
         min_overlap: float = 0.5,
+        rims: bool = True,
     ) -> None:
         self.window = window
+        self.rims = rims
         self.max_frac = max_frac
         self.max_sigma_m = max_sigma_m
         self.heading_sigma_rad = heading_sigma_rad
@@ -315,6 +467,17 @@ class OutlineCorrector:
             sigma_b = math.hypot(obj.edge_sigma_rad, self.heading_sigma_rad)
             ol.tri.add(obj.camera_xy, obj.edge_dirs, obj.edge_ok, sigma_b)
             edges = ol.tri.usable(obj.camera_xy, self.max_frac, self.max_sigma_m)
+            if self.rims:
+                if ol.rims is None:
+                    ol.rims = tuple(RimTriangulator(self.window, obj.pixel_rad) for _ in "bt")
+                for rim, rays in zip(ol.rims, obj.rims, strict=True):
+                    rim.add(obj.camera_xy, rays)
+                    e = rim.estimate
+                    if e is not None and e.sigma_along(obj.camera_xy) <= min(
+                        self.max_frac * float(np.linalg.norm(e.xy - obj.camera_xy)),
+                        self.max_sigma_m,
+                    ):
+                        edges.append(e)
             scale = outline_scale(obj.cloud, obj.camera_xy, edges)
             if scale is None:
                 out.append(obj)

@@ -1,4 +1,5 @@
-"""Motion stereo for camera-only obstacles (hetnav.fusion.triangulation)."""
+"""Motion stereo for camera-only obstacles (hetnav.fusion.triangulation): vertical edges, and
+horizontal rims, which range what a forward-moving camera has straight ahead."""
 
 import math
 
@@ -7,13 +8,15 @@ import pytest
 
 from hetnav.config import CameraConfig, FusionConfig, LidarConfig
 from hetnav.fusion.fuser import HeterogeneousFusion, complementary_correct
-from hetnav.fusion.measurements import CameraObject, camera_objects, polar_from
+from hetnav.fusion.measurements import CameraObject, RimRays, camera_objects, polar_from
 from hetnav.fusion.triangulation import (
     OutlineCorrector,
+    RimTriangulator,
     outline_scale,
     triangulate_rays,
 )
-from hetnav.geometry import pose2d_to_transform
+from hetnav.geometry import pose2d_to_transform, transform_points
+from hetnav.perception.pointcloud import back_project
 from hetnav.types import LaserScan, OccupancyGrid, Pose2D
 
 
@@ -239,3 +242,141 @@ def test_camera_objects_give_the_outline_edges_and_which_to_trust():
     want_r = pose.theta - math.atan((49.5 - K.cx) / K.fx)
     assert math.atan2(d[1, 1], d[1, 0]) == pytest.approx(want_r, abs=1e-9)
     assert by[0].edge_sigma_rad == pytest.approx(1.0 / K.fx)
+
+
+# -- rims ----------------------------------------------------------------------------------
+
+CAM = CameraConfig(width=256, height=128)
+LIDAR = LidarConfig()
+
+
+def _render(pose: Pose2D, x: float, y: tuple[float, float], z: tuple[float, float], scale=1.0):
+    """Depth and instances of the front face ``x = const`` of a box, as the camera at
+    ``pose`` sees it; the depth ``scale`` times too far (a net that errs in scale)."""
+    K = CAM.intrinsics
+    T = pose2d_to_transform(pose.as_array()) @ CAM.T_base_camera
+    v, u = np.mgrid[0 : CAM.height, 0 : CAM.width]
+    px = np.stack([u.ravel(), v.ravel()], axis=-1).astype(np.float64)  # pixel centres
+    o = T[:3, 3]
+    d = transform_points(T, back_project(px, np.ones(len(px)), K)) - o  # z_cam = 1 per unit t
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (x - o[0]) / d[:, 0]
+    hit = o + t[:, None] * d
+    face = (t > 0) & (hit[:, 1] >= y[0]) & (hit[:, 1] <= y[1])
+    face &= (hit[:, 2] >= z[0]) & (hit[:, 2] <= z[1])
+    inst = np.where(face, 0, -1).reshape(CAM.height, CAM.width)
+    depth = np.where(face, t * scale, 0.0).reshape(CAM.height, CAM.width)
+    return depth, inst, T
+
+
+def _objects(pose, *box, scale=1.0):
+    depth, inst, T = _render(pose, *box, scale=scale)
+    cfg = FusionConfig()
+    return camera_objects(depth, inst, CAM.intrinsics, T, pose, LIDAR.T_base_lidar, cfg)
+
+
+def _drive(corrector, box, scale, xs):
+    out = []
+    for x in xs:
+        (obj,) = _objects(Pose2D(x, 0.0, 0.0), *box, scale=scale)
+        (o,) = corrector.correct([obj], np.array([x, 0.0]), 0.0, LIDAR.height_m, 0.12, 0.02)
+        out.append(o)
+    return out
+
+
+# a board as wide as the view, straight ahead at x = 2.5 m, across the camera's height
+BOARD = (2.5, (-4.0, 4.0), (0.40, 0.62))
+
+
+def test_camera_objects_give_the_rims_the_object_owns():
+    (obj,) = _objects(Pose2D(0.0, 0.0, 0.0), *BOARD)
+    bottom, top = obj.rims
+    cam_z = CAM.T_base_camera[2, 3]
+    rho = 2.5 - CAM.x_m
+    # every column's rim ray rises (falls) to the board's edge at its range
+    ranges = rho / bottom.dirs[:, 0]
+    assert np.allclose(bottom.slopes * ranges, 0.40 - cam_z, atol=0.5 * rho / 128 * 2)
+    assert np.allclose(top.slopes * rho / top.dirs[:, 0], 0.62 - cam_z, atol=0.5 * rho / 64)
+    assert (bottom.slopes < 0).all() and (top.slopes > 0).all()
+    # cut by the image's bottom row: no bottom rim of its own
+    (low,) = _objects(Pose2D(0.0, 0.0, 0.0), 1.0, (-0.3, 0.3), (0.0, 0.3))
+    assert low.rims[0] is None and low.rims[1] is not None
+
+
+def test_a_board_straight_ahead_is_ranged_by_its_rims_alone():
+    """Its vertical edges are cut by the image's borders, so only the rims give a range."""
+    xs = 0.1 * np.arange(10)
+    plain = _drive(OutlineCorrector(15, 0.15, 0.30, 0.0, 6, rims=False), BOARD, 2.0, xs)
+    assert not any(o.triangulated for o in plain)
+    out = _drive(OutlineCorrector(15, 0.15, 0.30, 0.0, 6), BOARD, 2.0, xs)
+    assert not out[0].triangulated
+    last = out[-1]
+    assert last.triangulated
+    front = np.percentile(last.cloud[:, 0], 50)
+    assert front == pytest.approx(2.5, abs=0.08)
+    # measured far behind, the cloud was put back where the board is
+    assert np.percentile(out[0].cloud[:, 0], 50) > 4.0
+
+
+def test_a_box_on_the_floor_is_ranged_at_its_base():
+    # the bottom rim is cut by the image bottom at first; from farther back it is seen
+    rims = RimTriangulator(15, 1.0 / CAM.intrinsics.fy)
+    for x in 0.1 * np.arange(8):
+        (obj,) = _objects(Pose2D(x, 0.0, 0.0), 4.0, (-0.3, 0.3), (0.0, 0.5))
+        rims.add(obj.camera_xy, obj.rims[0])
+    assert rims.height_m == pytest.approx(-CAM.T_base_camera[2, 3], abs=0.03)
+    # 0.7 m of baseline at 3-4 m, one pixel 1/128 rad: a few decimetres, and it says so
+    e = rims.estimate
+    sigma = e.sigma_along(obj.camera_xy)
+    assert 0.05 < sigma < 0.5 and abs(e.xy[0] - 4.0) < 2 * sigma
+
+
+def test_no_baseline_or_no_single_height_gives_no_rim():
+    sigma = 1.0 / CAM.intrinsics.fy
+    (obj,) = _objects(Pose2D(0.0, 0.0, 0.0), *BOARD)
+    still = RimTriangulator(15, sigma)
+    for _ in range(8):  # standing still: every height fits the rays
+        still.add(obj.camera_xy, obj.rims[0])
+    assert still.estimate is None
+    # a rim whose columns lie at unrelated heights (a chair's legs and seat) disagrees
+    rng = np.random.default_rng(0)
+    mixed = RimTriangulator(15, sigma)
+    for k in range(8):
+        o = np.array([0.1 * k, 0.0])
+        b = np.linspace(-0.4, 0.4, 40)
+        rho = (2.5 - o[0]) / np.cos(b)
+        h = rng.choice([-0.45, -0.25], size=len(b))
+        mixed.add(o, RimRays(np.stack([np.cos(b), np.sin(b)], axis=1), h / rho))
+    assert mixed.estimate is None
+
+
+@pytest.mark.parametrize("rims", [False, True])
+def test_a_board_straight_ahead_at_the_walls_depth_is_found_by_its_rims(rims):
+    """hetnav run worlds/willow-0.json --seed 23, reduced: an overhang straight ahead, wider
+    than the view, its underside within the ROI about the scan plane, that the net puts at
+    the depth of the mapped wall behind it. Its vertical edges are cut by the image border,
+    so only its rims range it; and against the map the triangulated range speaks with its own
+    sigma (the net's, about 0.6 of the range, would take it for the wall until too late)."""
+    from hetnav.fusion.measurements import StaticMapFilter
+
+    lidar = LidarConfig(sigma_m=0.0)
+    occ = np.zeros((120, 200), bool)
+    occ[:, 140:144] = True  # a wall at x = 4.0-4.2 m across the whole map
+    grid = OccupancyGrid.from_occupancy(occ, 0.05, Pose2D(-3.0, -3.0, 0.0))
+    cfg = FusionConfig(drop_mapped=True, triangulate=True, triangulate_rims=rims)
+    fusion = HeterogeneousFusion(cfg, lidar, lambda r: 0.6 * r, StaticMapFilter(grid, 0.15))
+    board = (2.3, (-4.0, 4.0), (0.38, 0.56))
+    seen = []
+    for k in range(14):
+        pose = Pose2D(0.1 * k, 0.0, 0.0)
+        scale = (4.0 - CAM.x_m - pose.x) / (2.3 - CAM.x_m - pose.x)  # at the wall
+        depth, inst, T = _render(pose, *board, scale=scale)
+        objs = camera_objects(depth, inst, CAM.intrinsics, T, pose, lidar.T_base_lidar, cfg)
+        out = fusion.update(0.2 * k, pose, _wall_scan(4.0, lidar, pose.x), objs)
+        seen.append(out.tracks)
+    if not rims:
+        assert not any(seen)  # taken for the wall: the robot would drive into it
+        return
+    # from 1.3 m before the board on (the camera 0.2 m ahead of the base), it is there
+    assert all(len(t) == 1 and t[0].camera_only for t in seen[8:])
+    assert np.median(seen[-1][0].footprint[:, 0]) == pytest.approx(2.3, abs=0.1)
