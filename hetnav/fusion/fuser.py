@@ -54,9 +54,9 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
   across frames arrives with its cloud moved there along its viewing rays, and its camera
   measurement, its test against the map (``drop_mapped``) and its claim on scan points take
   the triangulation's sigma (the association gate keeps the depth source's), unless the scan
-  has returns where the corrected cloud is (in its bearing interval and range span): the
-  LiDAR measures that object, and it is fused as measured. The rest of the frame runs on the
-  corrected objects.
+  has returns where motion stereo put it (in its bearing interval, at the range of its
+  triangulated edges and rims): the LiDAR measures that object, and it is fused as measured.
+  The rest of the frame runs on the corrected objects.
 """
 
 from __future__ import annotations
@@ -526,9 +526,13 @@ class HeterogeneousFusion:
         """A triangulated object that the scan has returns from goes back as measured: the
         LiDAR measures it far better, and the competitive and complementary fusion correct
         it with them (motion stereo is for what the plane misses). The returns must lie in
-        its bearing interval, between its corrected cloud's nearest and farthest range
-        widened by three of its sigmas and 0.1 m. ``polar (K, 2)``: every valid return's
-        range and bearing from the LiDAR."""
+        its bearing interval, between the nearest and farthest range of the triangulated
+        edges and rims it was moved onto (``CameraObject.anchors``) widened by three of its
+        sigmas and 0.1 m. Not the corrected cloud's range span: a net that smears the object
+        along its rays toward the wall behind it leaves a tail there after the rescaling,
+        and the wall's returns would then send an overhang back to the net's depth, where
+        ``drop_mapped`` takes it for the wall. ``polar (K, 2)``: every valid return's range
+        and bearing from the LiDAR."""
         if not any(o.triangulated for o in objects):
             return objects
         margin = 2.0 * abs(scan.angle_increment)
@@ -542,11 +546,12 @@ class HeterogeneousFusion:
             rel = np.mod(pc[:, 1] - ref + math.pi, 2 * math.pi) - math.pi
             prel = np.mod(polar[:, 1] - ref + math.pi, 2 * math.pi) - math.pi
             gate = 3.0 * float(o.sigma_m or 0.0) + 0.1
+            at = pc if o.anchors is None else polar_from(origin, heading, o.anchors)
             seen = (
                 (prel >= rel.min() - margin)
                 & (prel <= rel.max() + margin)
-                & (polar[:, 0] >= pc[:, 0].min() - gate)
-                & (polar[:, 0] <= pc[:, 0].max() + gate)
+                & (polar[:, 0] >= at[:, 0].min() - gate)
+                & (polar[:, 0] <= at[:, 0].max() + gate)
             )
             out.append(o.measured if seen.sum() >= self.config.cluster_min_points else o)
         return out

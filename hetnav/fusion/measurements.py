@@ -204,6 +204,9 @@ class CameraObject:
         error curve gives it)
     measured : the object as the depth source gave it, when this one's cloud was moved onto
         its outline triangulated across frames (:mod:`hetnav.fusion.triangulation`)
+    anchors : with ``measured``, ``(K, 2)`` world points of the triangulated edges and rims
+        the cloud was moved onto (where motion stereo put the object, whatever the cloud's
+        own spread along its rays)
     """
 
     cloud: np.ndarray
@@ -221,6 +224,7 @@ class CameraObject:
     rims: tuple[RimRays | None, RimRays | None] = (None, None)
     sigma_m: float | None = None
     measured: CameraObject | None = None
+    anchors: np.ndarray | None = None
 
     @property
     def triangulated(self) -> bool:

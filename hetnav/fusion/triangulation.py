@@ -496,6 +496,7 @@ class OutlineCorrector:
                     in_plane=bool(roi.any()),
                     sigma_m=sigma,
                     measured=obj,
+                    anchors=np.array([e.xy for e in edges]),
                 )
             )
         keep = []

@@ -356,12 +356,13 @@ def test_a_board_straight_ahead_at_the_walls_depth_is_found_by_its_rims(rims):
     than the view, its underside within the ROI about the scan plane, that the net puts at
     the depth of the mapped wall behind it. Its vertical edges are cut by the image border,
     so only its rims range it; and against the map the triangulated range speaks with its own
-    sigma (the net's, about 0.6 of the range, would take it for the wall until too late)."""
+    sigma (the net's, about 0.6 of the range, would take it for the wall until too late), and
+    the wall's returns behind the smeared cloud's tail do not send it back to the net's depth."""
     from hetnav.fusion.measurements import StaticMapFilter
 
     lidar = LidarConfig(sigma_m=0.0)
     occ = np.zeros((120, 200), bool)
-    occ[:, 140:144] = True  # a wall at x = 4.0-4.2 m across the whole map
+    occ[:, 120:124] = True  # a wall at x = 3.0-3.2 m across the whole map
     grid = OccupancyGrid.from_occupancy(occ, 0.05, Pose2D(-3.0, -3.0, 0.0))
     cfg = FusionConfig(drop_mapped=True, triangulate=True, triangulate_rims=rims)
     fusion = HeterogeneousFusion(cfg, lidar, lambda r: 0.6 * r, StaticMapFilter(grid, 0.15))
@@ -369,14 +370,19 @@ def test_a_board_straight_ahead_at_the_walls_depth_is_found_by_its_rims(rims):
     seen = []
     for k in range(14):
         pose = Pose2D(0.1 * k, 0.0, 0.0)
-        scale = (4.0 - CAM.x_m - pose.x) / (2.3 - CAM.x_m - pose.x)  # at the wall
+        scale = (3.0 - CAM.x_m - pose.x) / (2.3 - CAM.x_m - pose.x)  # at the wall
         depth, inst, T = _render(pose, *board, scale=scale)
+        # and smeared along its rays: its lower rows still farther, into the wall's
+        # returns, as the net's depth of an object blends into what lies behind it
+        rows = np.nonzero((inst >= 0).any(axis=1))[0]
+        low = rows[len(rows) // 2 :]
+        depth[low] *= 1.5
         objs = camera_objects(depth, inst, CAM.intrinsics, T, pose, lidar.T_base_lidar, cfg)
-        out = fusion.update(0.2 * k, pose, _wall_scan(4.0, lidar, pose.x), objs)
+        out = fusion.update(0.2 * k, pose, _wall_scan(3.0, lidar, pose.x), objs)
         seen.append(out.tracks)
     if not rims:
         assert not any(seen)  # taken for the wall: the robot would drive into it
         return
-    # from 1.3 m before the board on (the camera 0.2 m ahead of the base), it is there
-    assert all(len(t) == 1 and t[0].camera_only for t in seen[8:])
+    # from 1.1 m before the board on (the camera is 0.2 m ahead of the base), it is there
+    assert all(len(t) == 1 and t[0].camera_only for t in seen[10:])
     assert np.median(seen[-1][0].footprint[:, 0]) == pytest.approx(2.3, abs=0.1)
