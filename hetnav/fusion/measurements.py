@@ -198,7 +198,9 @@ class CameraObject:
         :class:`RimRays` or None: per image column, the ray through the outer boundary of
         its lowest (highest) pixel, where that boundary is the object's own (not the image
         border, no other obstacle's pixel next to it) and at least ``RIM_MIN_PX`` pixels off
-        the camera's horizon. Motion stereo triangulates their height
+        the camera's horizon; only the longest run of columns whose rows step by at most
+        ``RIM_JUMP_PX``, and only when it holds ``RIM_RUN_SHARE`` of them (one straight rim,
+        not a chair's seat and post). Motion stereo triangulates their height
         (:class:`~hetnav.fusion.triangulation.RimTriangulator`)
     sigma_m : with ``measured``, the range sigma of the cloud [m] (else the depth source's
         error curve gives it)
@@ -294,6 +296,10 @@ def camera_objects(
 EDGE_SIGMA_PX = 1.0
 #: a rim ray this close to the camera's horizon [px] says little about range: left out
 RIM_MIN_PX = 3.0
+#: a rim's row may step this much [px] from one column to the next ...
+RIM_JUMP_PX = 2
+#: ... and its longest such run must hold this share of the columns that own their rim
+RIM_RUN_SHARE = 0.6
 
 
 def _rim_rays(
@@ -328,10 +334,20 @@ def _rim_rays(
         d = transform_points(T_world_camera, back_project(px, np.ones(len(px)), intrinsics)) - o
         hor = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
         slopes = d[:, 2] / hor
-        keep = np.abs(slopes) >= RIM_MIN_PX / intrinsics.fy
-        out.append(
-            RimRays(d[keep, :2] / hor[keep, None], slopes[keep]) if keep.sum() >= 2 else None
-        )
+        # one straight rim projects to a smooth curve: split where neighbouring columns
+        # jump (a chair's seat and its post) and keep the longest run, if it is most of them
+        c = cols[ok]
+        jump = (np.diff(c) > 1) | (np.abs(np.diff(rows[ok])) > RIM_JUMP_PX)
+        starts = np.r_[0, np.flatnonzero(jump) + 1]
+        ends = np.r_[starts[1:], len(c)]
+        k = int(np.argmax(ends - starts))
+        run = np.zeros(len(c), dtype=bool)
+        run[starts[k] : ends[k]] = True
+        keep = run & (np.abs(slopes) >= RIM_MIN_PX / intrinsics.fy)
+        if run.sum() < RIM_RUN_SHARE * len(c) or keep.sum() < 2:
+            out.append(None)
+            continue
+        out.append(RimRays(d[keep, :2] / hor[keep, None], slopes[keep]))
     return out[0], out[1]
 
 

@@ -301,6 +301,15 @@ def test_camera_objects_give_the_rims_the_object_owns():
     # cut by the image's bottom row: no bottom rim of its own
     (low,) = _objects(Pose2D(0.0, 0.0, 0.0), 1.0, (-0.3, 0.3), (0.0, 0.3))
     assert low.rims[0] is None and low.rims[1] is not None
+    # a chair's seat on its post, one segment: the lower outline is no one rim
+    pose = Pose2D(0.0, 0.0, 0.0)
+    seat = _render(pose, 2.0, (-0.25, 0.25), (0.30, 0.38))
+    post = _render(pose, 2.0, (-0.03, 0.03), (0.05, 0.30))
+    depth, inst = np.maximum(seat[0], post[0]), np.maximum(seat[1], post[1])
+    (chair,) = camera_objects(
+        depth, inst, CAM.intrinsics, seat[2], pose, LIDAR.T_base_lidar, FusionConfig()
+    )
+    assert chair.rims[0] is None and chair.rims[1] is not None
 
 
 def test_a_board_straight_ahead_is_ranged_by_its_rims_alone():
