@@ -66,7 +66,7 @@ from typing import Any
 
 import numpy as np
 
-from hetnav.config import EpisodeConfig, FusionConfig, PlannerConfig, SimConfig
+from hetnav.config import EpisodeConfig, FusionConfig, PlannerConfig, SegPostConfig, SimConfig
 from hetnav.errors import PlanningError
 from hetnav.faults import MOVE_ROBOT_CLEARANCE_M, PLACE_CLEARANCE_M, FaultInjector
 from hetnav.metrics import episode_figures, obstacle_localization_error
@@ -113,6 +113,11 @@ FOOTPRINT_PADDING_M = 0.05
 #: point (:func:`hetnav.fusion.fuser.trim_behind`; the library's deepest obstacle, a table
 #: seen end on, is about 1.3 m, and the scan often sees its far legs as well) [m]
 DEPTH_BEHIND_LIDAR_M = 1.0
+#: the trained segmentation's obstacle instances are split where their colour changes
+#: (:func:`hetnav.perception.segmentation.split_by_colour`): obstacles that touch in the
+#: image (a chair before a table, boxes before a crate) are otherwise one instance, one
+#: cloud and one depth scale, and their footprint closes the passage between them
+SPLIT_BY_COLOUR = True
 #: a global belief is not trusted before this many filter updates
 GLOBAL_MIN_UPDATES = 10
 #: AMCL's particle cap when tracking from the known start
@@ -363,6 +368,7 @@ class _TrackerPerception(_Perception):
         stand_ins = []
         sigma = lambda r: 0.02  # noqa: E731 - ground-truth depth: the gridding's size
         self.seg = self.depth = self.noise = None
+        self.seg_post = SegPostConfig()
         if self.use_camera:
             if cfg.segmentation == "trained":
                 self.seg = models["seg"]
@@ -399,7 +405,7 @@ class _TrackerPerception(_Perception):
     def _objects(self, t: float, est: Pose2D, frame, timer: _Timer) -> list:
         from hetnav.fusion.measurements import camera_objects
         from hetnav.geometry import pose2d_to_transform
-        from hetnav.perception.segmentation import obstacle_instances
+        from hetnav.perception.segmentation import obstacle_instances, split_by_colour
 
         rgb = frame.rgb
         t0 = time.perf_counter()
@@ -408,7 +414,10 @@ class _TrackerPerception(_Perception):
         elif self.seg is not None:
             seg = self.seg(rgb)
             inst = np.full(rgb.shape[:2], -1, dtype=np.int32)
-            for k, o in enumerate(obstacle_instances(seg.labels)):
+            found = obstacle_instances(seg.labels, self.seg_post)
+            if SPLIT_BY_COLOUR:
+                found = split_by_colour(found, rgb, self.seg_post.min_area_px)
+            for k, o in enumerate(found):
                 inst[o.mask] = k
         else:
             inst = np.asarray(frame.instances, dtype=np.int32)

@@ -23,7 +23,13 @@ import numpy as np
 from hetnav.config import SegPostConfig
 from hetnav.types import Label, ObstacleInstance, Segmentation
 
-__all__ = ["DEFAULT_WEIGHTS", "Segmenter", "default_weights_path", "obstacle_instances"]
+__all__ = [
+    "DEFAULT_WEIGHTS",
+    "Segmenter",
+    "default_weights_path",
+    "obstacle_instances",
+    "split_by_colour",
+]
 
 #: the shipped student, inside the package
 DEFAULT_WEIGHTS = "assets/seg/fasterseg_student.pt"
@@ -134,6 +140,86 @@ def _check_batch(rgb: np.ndarray) -> np.ndarray:
     if x.shape[1] < 1 or x.shape[2] < 1:
         raise ValueError(f"rgb must not be empty, got shape {x.shape}")
     return x
+
+
+#: ``split_by_colour``: chromaticity step between neighbouring pixels that parts two objects
+SPLIT_CHROMA = 0.05
+#: ... pixels darker than this (mean of R, G, B in [0, 1]) have no reliable chromaticity
+SPLIT_MIN_BRIGHTNESS = 0.08
+
+
+def split_by_colour(
+    instances: list[ObstacleInstance],
+    rgb: np.ndarray,
+    min_area_px: int,
+    threshold: float = SPLIT_CHROMA,
+) -> list[ObstacleInstance]:
+    """Split each instance where its colour changes: where obstacles touch in the image, the
+    connected components of the obstacle class merge them (a chair before a table, a box
+    before a crate), and one cloud, one depth scale and one footprint then stand for all.
+
+    Colour is compared as chromaticity ``(r, g) / (r + g + b)``, which the renderer's shading
+    (a light's intensity times the surface's colour) leaves unchanged, so the faces of one
+    box stay together. A pixel whose chromaticity differs from its right or lower neighbour
+    inside the instance by more than ``threshold`` (L1) is a boundary; the 4-connected parts
+    left between boundaries become instances, boundary pixels join the part next to them,
+    and parts smaller than ``min_area_px`` are dropped (the segmentation's stray pixels of
+    wall and floor). Pixels darker than ``SPLIT_MIN_BRIGHTNESS`` never form boundaries. An
+    object of one colour stays one instance; two touching objects of one colour stay merged.
+    Largest first, like :func:`obstacle_instances`."""
+    import cv2
+    from scipy import ndimage
+
+    if not instances:
+        return []
+    img = np.asarray(rgb)
+    r, g, b = (img[..., c].astype(np.float32) for c in range(3))
+    total = r + g + b
+    inv = 1.0 / np.maximum(total, 1.0)
+    cr, cg = r * inv, g * inv
+    lit = total >= 3.0 * 255.0 * SPLIT_MIN_BRIGHTNESS
+    step_x = (np.abs(cr[:, 1:] - cr[:, :-1]) + np.abs(cg[:, 1:] - cg[:, :-1])) > threshold
+    step_y = (np.abs(cr[1:] - cr[:-1]) + np.abs(cg[1:] - cg[:-1])) > threshold
+    step_x &= lit[:, 1:] & lit[:, :-1]
+    step_y &= lit[1:] & lit[:-1]
+    edge = np.zeros(total.shape, dtype=bool)
+    edge[:, :-1] |= step_x
+    edge[:, 1:] |= step_x
+    edge[:-1] |= step_y
+    edge[1:] |= step_y
+    owner = np.full(total.shape, -1, dtype=np.int32)
+    for k, inst in enumerate(instances):
+        owner[inst.mask] = k
+    union = owner >= 0
+    # the instances are apart, so no 4-connected part of their union crosses from one to another
+    n, comp = cv2.connectedComponents((union & ~edge).astype(np.uint8), connectivity=4)
+    k3 = np.ones((3, 3), np.uint8)
+    for _ in range(3):  # boundary pixels join the part next to them
+        grown = cv2.dilate(comp.astype(np.float32), k3).astype(np.int32)
+        fill = union & (comp == 0)
+        comp[fill] = grown[fill]
+    comp[~union] = 0
+    area = np.bincount(comp.ravel(), minlength=n)
+    boxes = ndimage.find_objects(comp, max_label=n - 1)  # part i at boxes[i - 1]
+    part_owner = np.full(n, -1, dtype=np.int64)
+    for i, sl in enumerate(boxes, start=1):
+        if sl is not None and area[i] >= min_area_px:
+            sub = owner[sl][comp[sl] == i]
+            part_owner[i] = sub[0]
+    out: list[ObstacleInstance] = []
+    for k, inst in enumerate(instances):
+        parts = np.flatnonzero(part_owner == k)
+        if len(parts) <= 1:  # one colour: the instance as it was
+            out.append(inst)
+            continue
+        for i in parts:
+            sl = boxes[i - 1]
+            m = np.zeros(union.shape, dtype=bool)
+            m[sl] = comp[sl] == i
+            box = (sl[0].start, sl[1].start, sl[0].stop, sl[1].stop)
+            out.append(ObstacleInstance(m, box, int(area[i]), inst.score))
+    out.sort(key=lambda o: -o.area_px)
+    return out
 
 
 def obstacle_instances(

@@ -3,7 +3,7 @@
 import numpy as np
 
 from hetnav.config import SegPostConfig
-from hetnav.perception.segmentation import obstacle_instances
+from hetnav.perception.segmentation import obstacle_instances, split_by_colour
 from hetnav.types import Label
 
 OBS = int(Label.OBSTACLE)
@@ -74,3 +74,62 @@ def test_scores_are_mean_obstacle_probabilities():
 
 def test_no_obstacle_no_instance():
     assert obstacle_instances(_canvas()) == []
+
+
+def _shaded(rgb, shade):
+    return np.clip(np.asarray(rgb, float) * shade, 0, 255).astype(np.uint8)
+
+
+def _two_boxes():
+    """A brown crate and, touching it, a blue box, each with a lit and a shaded face (the
+    renderer's diffuse light), on a grey wall, and their segmentation: one obstacle."""
+    img = np.full((60, 100, 3), 128, np.uint8)
+    img[20:50, 10:30] = _shaded([150, 110, 40], 1.0)
+    img[20:50, 30:45] = _shaded([150, 110, 40], 0.55)  # the crate's side in shade
+    img[25:50, 45:60] = _shaded([40, 60, 170], 0.9)
+    img[25:50, 60:75] = _shaded([40, 60, 170], 0.5)
+    lab = _canvas()
+    lab[20:50, 10:45] = OBS
+    lab[25:50, 45:75] = OBS
+    return img, lab
+
+
+def test_touching_obstacles_of_two_colours_are_split_and_faces_stay_together():
+    img, lab = _two_boxes()
+    (merged,) = obstacle_instances(lab)
+    parts = split_by_colour([merged], img, min_area_px=50)
+    assert len(parts) == 2
+    crate, box = parts  # largest first
+    assert crate.area_px == 30 * 35 and crate.bbox == (20, 10, 50, 45)
+    assert box.area_px == 25 * 30 and box.bbox == (25, 45, 50, 75)
+    assert not (crate.mask & box.mask).any()
+    assert (crate.mask | box.mask).sum() == merged.area_px
+    assert crate.score == box.score == merged.score
+
+
+def test_one_colour_stays_one_instance_and_stray_parts_go():
+    img, lab = _two_boxes()
+    img[25:50, 45:75] = img[25, 10]  # the box now the crate's colour: no step between them
+    (merged,) = obstacle_instances(lab)
+    (same,) = split_by_colour([merged], img, min_area_px=50)
+    assert same is merged
+    # a few pixels of wall inside the segment are a part too small to stand alone
+    img, lab = _two_boxes()
+    lab[45:50, 75:80] = OBS
+    img[45:50, 75:80] = [90, 140, 90]
+    (merged,) = obstacle_instances(lab)
+    parts = split_by_colour([merged], img, min_area_px=50)
+    assert len(parts) == 2 and not any(p.mask[45:50, 77].any() for p in parts)
+
+
+def test_dark_pixels_part_nothing():
+    """Below SPLIT_MIN_BRIGHTNESS chromaticity is noise: a black chair base under a grey
+    seat does not split it."""
+    img = np.full((60, 100, 3), 200, np.uint8)
+    img[20:40, 20:60] = [120, 120, 125]
+    img[40:50, 20:60] = [8, 4, 12]  # nearly black, its chromaticity far from the seat's
+    lab = _canvas()
+    lab[20:50, 20:60] = OBS
+    (merged,) = obstacle_instances(lab)
+    assert split_by_colour([merged], img, min_area_px=50) == [merged]
+    assert split_by_colour([], img, min_area_px=50) == []
