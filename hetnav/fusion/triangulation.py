@@ -51,8 +51,9 @@ ranges' pixel errors (``rho^2 / |h|`` per unit of slope, ``RIM_SIGMA_PX`` pixels
 the camera centres' (``RIM_POSITION_SIGMA_M``). ``chi^2(h) = sum (e / sigma_e)^2`` is searched
 over ``|h|`` on a log grid from ``RIM_HEIGHT_RANGE_M``, the minimum refined by a parabola, and
 ``sigma_h = sqrt(2 / chi2''(h))``. The rim is triangulated when the minimum lies inside the
-grid, the rays agree (``chi^2`` within ``CHI2_PER_DOF`` per degree of freedom) and at least
-``RIM_MIN_FRAMES`` frames took part; its estimate is the point at the latest frame's middle
+grid, the rays agree (``chi^2`` within ``CHI2_PER_DOF`` per degree of freedom), at least
+``RIM_MIN_FRAMES`` frames took part and ``sigma_h < |h|`` (a camera that stood still fits any
+height); its estimate is the point at the latest frame's middle
 column, with ``sigma_along = sqrt((rho sigma_h / h)^2 + (rho^2 / |h| sigma_s)^2)``. A rim that
 is not at one height (a chair's legs and seat) disagrees and gives nothing.
 
