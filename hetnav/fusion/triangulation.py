@@ -226,15 +226,15 @@ class OutlineTriangulator:
     def usable(self, origin_xy: np.ndarray, max_frac: float, max_m: float) -> list[EdgeEstimate]:
         """The edges worth using from ``origin_xy``: ``sigma_along <= min(max_frac * range,
         max_m)``, left first."""
-        out = []
         o = np.asarray(origin_xy, dtype=np.float64)
-        for e in self.edges:
-            if e is None:
-                continue
-            r = float(np.linalg.norm(e.xy - o))
-            if e.sigma_along(o) <= min(max_frac * r, max_m):
-                out.append(e)
-        return out
+        return [e for e in self.edges if _worth_using(e, o, max_frac, max_m)]
+
+
+def _worth_using(e: EdgeEstimate | None, o: np.ndarray, max_frac: float, max_m: float) -> bool:
+    """``e``'s sigma along the ray from ``o`` is at most ``min(max_frac * range, max_m)``."""
+    if e is None:
+        return False
+    return e.sigma_along(o) <= min(max_frac * float(np.linalg.norm(e.xy - o)), max_m)
 
 
 class RimTriangulator:
@@ -473,12 +473,8 @@ class OutlineCorrector:
                     ol.rims = tuple(RimTriangulator(self.window, obj.pixel_rad) for _ in "bt")
                 for rim, rays in zip(ol.rims, obj.rims, strict=True):
                     rim.add(obj.camera_xy, rays)
-                    e = rim.estimate
-                    if e is not None and e.sigma_along(obj.camera_xy) <= min(
-                        self.max_frac * float(np.linalg.norm(e.xy - obj.camera_xy)),
-                        self.max_sigma_m,
-                    ):
-                        edges.append(e)
+                    if _worth_using(rim.estimate, obj.camera_xy, self.max_frac, self.max_sigma_m):
+                        edges.append(rim.estimate)
             scale = outline_scale(obj.cloud, obj.camera_xy, edges)
             if scale is None:
                 out.append(obj)

@@ -198,7 +198,6 @@ def split_by_colour(
         grown = cv2.dilate(comp.astype(np.float32), k3).astype(np.int32)
         fill = union & (comp == 0)
         comp[fill] = grown[fill]
-    comp[~union] = 0
     area = np.bincount(comp.ravel(), minlength=n)
     boxes = ndimage.find_objects(comp, max_label=n - 1)  # part i at boxes[i - 1]
     part_owner = np.full(n, -1, dtype=np.int64)
