@@ -285,22 +285,21 @@ def _movingai_rows(result: BenchResult, folder: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> BenchResult:
+    from hetnav.errors import UsageError
+
+    # every argument is checked before the first timing (a bad folder costs no bench run)
     repeat = int(getattr(args, "repeat", 7))
     if repeat < 1:
-        from hetnav.errors import UsageError
-
         raise UsageError(f"--repeat: must be >= 1, got {repeat}")
+    movingai = getattr(args, "movingai", None)
+    folder = Path(movingai) if movingai is not None else None
+    if folder is not None and not folder.is_dir():
+        raise UsageError(f"--movingai: {folder} is not a folder")
     result = BenchResult("planning")
     _astar_rows(result, repeat)
     _roadmap_rows(result, repeat)
     _replan_rows(result, repeat)
-    movingai = getattr(args, "movingai", None)
-    if movingai is not None:
-        folder = Path(movingai)
-        if not folder.is_dir():
-            from hetnav.errors import UsageError
-
-            raise UsageError(f"--movingai: {folder} is not a folder")
+    if folder is not None:
         _movingai_rows(result, folder)
     return result
 

@@ -1,10 +1,17 @@
 """Same suite, same seed, same metrics: the ``smoke`` preset (LiDAR-only and the full fusion
-stack with the shipped nets) run with one worker, two workers and on Ray gives the same result
-lines and the same episode logs, bit for bit, wall times aside."""
+stack with the shipped nets) run in this process with one worker and on Ray with two worker
+processes gives the same result lines and the same episode logs, bit for bit, wall times aside.
+
+The local pool with two workers against one is tests/integration/test_suite.py's
+``test_two_workers_give_the_same_results``. Ray runs through the CLI in a child process, so
+this process never starts (and never shuts down) Ray's core worker: see test_suite.py."""
 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -12,11 +19,7 @@ from hetnav.episode import EpisodeLog
 from hetnav.suite import resolve_suite, run_suite
 from hetnav.suite.runner import TIMING_KEYS, final_results
 
-RUNS = {
-    "one worker": {"workers": 1},
-    "two workers": {"workers": 2},
-    "Ray, two workers": {"workers": 2, "backend": "ray"},
-}
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _what_counts(out) -> tuple[list[dict], dict[str, dict]]:
@@ -34,18 +37,25 @@ def _what_counts(out) -> tuple[list[dict], dict[str, dict]]:
 
 @pytest.mark.slow
 def test_the_smoke_suite_is_the_same_across_reruns_worker_counts_and_backends(tmp_path, map_cache):
+    pytest.importorskip("ray", reason="Ray is the optional `ray` extra")
     suite = resolve_suite("smoke")
-    got = {}
-    for name, kw in RUNS.items():
-        if kw.get("backend") == "ray":
-            pytest.importorskip("ray", reason="Ray is the optional `ray` extra")
-        out = tmp_path / name.replace(" ", "-").replace(",", "")
-        run = run_suite(suite, out, progress=False, cache_dir=str(map_cache), **kw)
-        assert run.ok == run.total == len(suite.episodes()), name
-        got[name] = _what_counts(out)
-    ref_lines, ref_logs = got["one worker"]
+    one = tmp_path / "one-worker"
+    run = run_suite(suite, one, progress=False, cache_dir=str(map_cache), workers=1)
+    assert run.ok == run.total == len(suite.episodes())
+    ray_out = tmp_path / "ray-two-workers"
+    args = ["suite", "smoke", "--out", str(ray_out), "--workers", "2", "--backend", "ray"]
+    r = subprocess.run(
+        [sys.executable, "-m", "hetnav.cli", *args, "--cache", str(map_cache), "--quiet"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    assert r.returncode == 0, r.stderr
+    ref_lines, ref_logs = _what_counts(one)
     assert {d["config"] for d in ref_lines} == {"lidar", "fusion"}
-    for name, (lines, logs) in list(got.items())[1:]:
-        assert lines == ref_lines, f"{name}: result lines differ from one worker's"
-        for eid, log in ref_logs.items():
-            assert logs[eid] == log, f"{name}: the log of {eid} differs from one worker's"
+    lines, logs = _what_counts(ray_out)
+    assert lines == ref_lines, "Ray: result lines differ from one worker's"
+    for eid, log in ref_logs.items():
+        assert logs[eid] == log, f"Ray: the log of {eid} differs from one worker's"

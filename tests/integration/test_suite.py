@@ -315,11 +315,13 @@ def bigger(tmp_path_factory) -> tuple[Path, dict]:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux's /proc")
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1])
 def test_random_interruptions_of_the_main_process_and_workers_lose_nothing(bigger, tmp_path, seed):
     """Seeded random moments: SIGINT or SIGKILL to the main process or to one worker,
     several per run, then --resume until done; the final results equal an uninterrupted
-    run's, every line is whole, and no episode is recorded ok twice."""
+    run's, every line is whole, and no episode is recorded ok twice. One seed in CI: each
+    seed makes every kind of interruption once (the moments and two extra ones vary); add
+    seeds here to search wider."""
     import numpy as np
 
     path, want = bigger

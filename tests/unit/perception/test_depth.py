@@ -160,3 +160,21 @@ def test_the_loss_falls_in_a_few_training_steps():
         assert set(parts) == {"total", "appearance", "smooth", "lr", "hint"}
     assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:3])
     assert dataclasses.asdict(cfg)["smooth_weight"] == 0.1
+
+
+@pytest.mark.parametrize("factor", [2, 3, 4, 5])
+@pytest.mark.parametrize("shape", [(256, 512, 3), (131, 263, 3), (64, 96)])
+def test_area_downsample_is_the_rounded_block_mean(factor, shape):
+    import cv2
+
+    from hetnav.perception.stereo_data import area_downsample
+
+    img = np.random.default_rng(factor).integers(0, 256, shape, dtype=np.uint8)
+    h, w = shape[0] // factor, shape[1] // factor
+    blocks = img[: h * factor, : w * factor].astype(np.float64)
+    mean = blocks.reshape(h, factor, w, factor, *shape[2:]).mean(axis=(1, 3))
+    got = area_downsample(img, factor)
+    assert got.dtype == np.uint8 and got.shape == mean.shape
+    assert np.array_equal(got, np.rint(mean).astype(np.uint8))  # half to even, exactly
+    ref = cv2.resize(img[: h * factor, : w * factor], (w, h), interpolation=cv2.INTER_AREA)
+    assert np.abs(got.astype(int) - ref).max() <= 1  # OpenCV's own rounding, within one level

@@ -78,7 +78,7 @@ def test_run_without_movingai_has_no_movingai_keys(monkeypatch):
 def test_bad_movingai_folder(tmp_path):
     from hetnav.errors import UsageError
 
-    with pytest.raises(UsageError):
+    with pytest.raises(UsageError, match="--movingai: .*nope is not a folder"):
         bench.run(argparse.Namespace(movingai=str(tmp_path / "nope"), repeat=1))
 
 
