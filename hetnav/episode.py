@@ -146,8 +146,10 @@ class EpisodeLog:
     whether it reaches into the body band, detection time and distance, localization error),
     ``tracks`` (the final beliefs against the ground truth), ``map_grid`` (the initial map,
     trinary, zlib-compressed and base64-encoded: :func:`decode_map`), ``roadmap`` (its edges'
-    polylines), ``timings_ms`` (per stage: total and per call), ``stand_ins`` and ``notes``,
-    and with faults injected, ``faults`` (:meth:`hetnav.faults.FaultInjector.record`).
+    polylines), ``timings_ms`` (per stage: total and per call; ``depth_net``, the depth
+    net's own time on its thread beside segmentation, overlaps the loop's stages),
+    ``stand_ins`` and ``notes``, and with faults injected, ``faults``
+    (:meth:`hetnav.faults.FaultInjector.record`).
     """
 
     world: str
@@ -332,6 +334,23 @@ class _Perception:
         """New obstacle ``k`` was moved (a fault: :mod:`hetnav.faults`)."""
 
 
+_NET_POOL: Any = None  # the one helper thread the depth net runs on (made on first use)
+
+
+def _net_pool():
+    """A single-thread executor for the depth net, beside segmentation on the caller's
+    thread. Used only when torch runs one intra-op thread (suites, evals and the episode
+    bench set that): each net then computes on its own thread, and torch releases the GIL
+    inside its kernels, so the two take two cores; their outputs are those of running them
+    one after the other (each op is the same one-thread computation)."""
+    global _NET_POOL
+    if _NET_POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _NET_POOL = ThreadPoolExecutor(1, thread_name_prefix="hetnav-depth")
+    return _NET_POOL
+
+
 class _TrackerPerception(_Perception):
     """``lidar``, ``camera`` or ``fusion``: the heterogeneous tracker fed by the sensors the
     configuration has."""
@@ -409,6 +428,9 @@ class _TrackerPerception(_Perception):
 
         rgb = frame.rgb
         t0 = time.perf_counter()
+        pending = None
+        if self.depth is not None and self.seg is not None and self._side_by_side():
+            pending = _net_pool().submit(self._predict_depth, rgb)
         if self.faults is not None and self.faults.seg_empty(t):
             inst = np.full(rgb.shape[:2], -1, dtype=np.int32)  # a fault: no obstacle pixel
         elif self.seg is not None:
@@ -423,10 +445,13 @@ class _TrackerPerception(_Perception):
             inst = np.asarray(frame.instances, dtype=np.int32)
         t1 = time.perf_counter()
         timer.add("segmentation", t1 - t0)
-        if self.depth is not None:
-            # off by the episode's choice, never on for weights calibrated without it
-            pp = self.depth.post_process and self.cfg.depth_post_process
-            depth = self.depth.predict(rgb, post_process=pp)
+        if pending is not None:
+            # what the loop waited for the depth net beyond segmentation ("depth"), and the
+            # net's own time on its thread, overlapping segmentation ("depth_net")
+            depth, net_s = pending.result()
+            timer.add("depth_net", net_s)
+        elif self.depth is not None:
+            depth, _ = self._predict_depth(rgb)
         elif self.noise is not None:
             depth = self.noise.apply(frame.depth, frame.instances, self.rng)
         else:
@@ -440,6 +465,24 @@ class _TrackerPerception(_Perception):
         )
         timer.add("pointcloud", time.perf_counter() - t2)
         return objs
+
+    @staticmethod
+    def _side_by_side() -> bool:
+        """Whether the depth net runs beside segmentation (:func:`_net_pool`): with one torch
+        intra-op thread and a second core for it."""
+        import os
+
+        import torch
+
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        return torch.get_num_threads() == 1 and (cores or 1) >= 2
+
+    def _predict_depth(self, rgb: np.ndarray) -> tuple[np.ndarray, float]:
+        """The trained depth of ``rgb`` and the seconds it took."""
+        t0 = time.perf_counter()
+        # off by the episode's choice, never on for weights calibrated without it
+        pp = self.depth.post_process and self.cfg.depth_post_process
+        return self.depth.predict(rgb, post_process=pp), time.perf_counter() - t0
 
     def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
         scan = obs["scan"] if self.use_lidar else None

@@ -12,6 +12,16 @@ wall second of the control loop (from the first step to the last: sensing, local
 perception, costmap, planning, control, simulation). Setting up (loading the nets, the
 initial map from the cache, the roadmap, building the scene) is reported apart.
 
+Torch runs ``--threads`` intra-op threads, by default one, as in suites and evals, so the nets'
+outputs are the ones those runs get; the depth net then runs on a second thread beside
+segmentation (``hetnav.episode._net_pool``). Its stage ``depth`` is what the loop waited for it
+after segmentation; ``depth_net`` is the net's own time on its thread, overlapping
+segmentation (so the stages add up to more than the loop). With more threads the nets run one
+after the other, each on all of them (their outputs then differ from the suites' in the last
+bits). On 2 cores one thread side by side is faster at 512x256, where the two nets take about
+as long, and slower at 256x128, where the depth net's mirrored pair takes twice the
+segmentation's time.
+
 The reference is the renderer itself, in the same run: the RTF of a loop that did nothing
 but render the camera frames (``floor = simulated time / render time``); ``of_floor`` is the
 share of that floor the whole loop reaches.
@@ -28,6 +38,8 @@ __all__ = ["add_arguments", "run"]
 
 #: stages outside the loop
 SETUP_STAGES = ("map", "initial_plan")
+#: stages that run beside the loop's own thread (their time is not the loop's)
+OVERLAPPING = ("depth_net",)
 #: the issue's targets: simulated seconds per wall second
 TARGETS = {"lidar": 50.0, "fusion_512x256": 2.0, "fusion_256x128": 5.0}
 #: what each configuration runs (``EpisodeConfig`` fields besides the map)
@@ -56,15 +68,42 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--repeat", type=int, default=3, help="runs per configuration; the median counts (3)"
     )
     p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch intra-op threads (1, as suites and evals run: the depth net then runs "
+        "beside segmentation; more runs the nets one after the other, each on that many)",
+    )
+    p.add_argument(
         "--configs",
         default=",".join(CONFIGS),
         help=f"comma-separated configurations to run (default all: {', '.join(CONFIGS)})",
     )
 
 
+def _episodes(spec, cfg, args: argparse.Namespace, models: dict) -> list:
+    """``--repeat`` runs of one configuration with ``--threads`` torch intra-op threads (by
+    default one, as in suites and evals: the same nets' outputs, and the depth net beside
+    segmentation on the other core, ``hetnav.episode._net_pool``); the caller's thread count
+    is restored after."""
+    import torch
+
+    from hetnav.episode import run_episode
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(args.threads)
+    try:
+        return [
+            run_episode(spec, cfg, args.seed, cache_dir=args.cache, models=models)
+            for _ in range(args.repeat)
+        ]
+    finally:
+        torch.set_num_threads(before)
+
+
 def run(args: argparse.Namespace) -> BenchResult:
     from hetnav.config import EpisodeConfig
-    from hetnav.episode import _load_models, run_episode
+    from hetnav.episode import _load_models
     from hetnav.errors import UsageError
     from hetnav.worldgen.spec import WorldSpec
 
@@ -72,6 +111,8 @@ def run(args: argparse.Namespace) -> BenchResult:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
     if args.repeat < 1:
         raise UsageError(f"--repeat: must be >= 1, got {args.repeat}")
+    if not 1 <= args.threads <= 256:
+        raise UsageError(f"--threads: must be in [1, 256], got {args.threads}")
     names = [c.strip() for c in args.configs.split(",") if c.strip()]
     unknown = [c for c in names if c not in CONFIGS]
     if not names or unknown:
@@ -88,12 +129,9 @@ def run(args: argparse.Namespace) -> BenchResult:
         _load_models(EpisodeConfig(), None) if any(c.uses_camera for c in runs.values()) else {}
     )
     res = BenchResult("episode")
-    figures: dict = {"world": spec.name, "seed": args.seed}
+    figures: dict = {"world": spec.name, "seed": args.seed, "torch_threads": args.threads}
     for name, cfg in runs.items():
-        logs = [
-            run_episode(spec, cfg, args.seed, cache_dir=args.cache, models=models)
-            for _ in range(args.repeat)
-        ]
+        logs = _episodes(spec, cfg, args, models)
         logs.sort(key=lambda lg: lg.loop_wall_s)
         log = logs[(len(logs) - 1) // 2]  # the median run (the slower middle one when even)
         sim_s = max(log.time_s, 1e-9)
@@ -137,16 +175,29 @@ def run(args: argparse.Namespace) -> BenchResult:
                     per_s,
                     "ms per sim s",
                     note=f"{t['calls']} calls, {t['per_call_ms']:.2f} ms each, "
-                    f"{100 * t['total_ms'] / max(loop_ms, 1e-9):.0f} % of the loop",
+                    + (
+                        "on its own thread, beside segmentation"
+                        if stage in OVERLAPPING
+                        else f"{100 * t['total_ms'] / max(loop_ms, 1e-9):.0f} % of the loop"
+                    ),
                 )
             )
-        accounted = sum(t["total_ms"] for k, t in log.timings_ms.items() if k not in SETUP_STAGES)
+        accounted = sum(
+            t["total_ms"]
+            for k, t in log.timings_ms.items()
+            if k not in SETUP_STAGES and k not in OVERLAPPING
+        )
         figures[f"unaccounted_ms_{name}"] = (loop_ms - accounted) / sim_s
     res.figures = figures
     res.notes.append(
         f"world {spec.name}, seed {args.seed}, map {args.map}, {args.repeat} runs per "
         "configuration (the median run's figures); stage times are wall "
         "milliseconds per simulated second of the loop; the loop's RTF excludes setting up "
-        "(nets, map, roadmap, scene)"
+        "(nets, map, roadmap, scene); "
+        + (
+            "one torch thread (as suites run), the depth net beside segmentation"
+            if args.threads == 1
+            else f"{args.threads} torch threads, the nets one after the other"
+        )
     )
     return res

@@ -25,6 +25,7 @@ def run(args: argparse.Namespace) -> BenchResult:
     from hetnav.config import CameraConfig, SimConfig
     from hetnav.sim import NavEnv
     from hetnav.sim.client import p
+    from hetnav.sim.sensors import RAY_THREADS
     from hetnav.worldgen import WorldSpec, generate
 
     if args.repeat < 1:
@@ -50,7 +51,10 @@ def run(args: argparse.Namespace) -> BenchResult:
             ],
             -1,
         ).tolist()
-        raw_scan_ms = time_ms(lambda: env.client.call(p.rayTestBatch, froms, tos), repeat=rep * 5)
+        raw_scan_ms = time_ms(
+            lambda: env.client.call(p.rayTestBatch, froms, tos, numThreads=RAY_THREADS),
+            repeat=rep * 5,
+        )
         # environment steps with LiDAR every step and no camera (a LiDAR-only run)
         n = 200
         import time
@@ -64,7 +68,12 @@ def run(args: argparse.Namespace) -> BenchResult:
 
     res.rows += [
         Row("360-beam scan", scan_ms, "ms", 2.0, note="machine reference: rayTestBatch 1.2 ms"),
-        Row("raw rayTestBatch, same rays", raw_scan_ms, "ms", note="reference (PyBullet)"),
+        Row(
+            "raw rayTestBatch, same rays",
+            raw_scan_ms,
+            "ms",
+            note=f"reference (PyBullet, {RAY_THREADS} threads like the scan)",
+        ),
         Row("scan / raw ratio", scan_ms / raw_scan_ms, "x"),
         Row(
             "env steps (LiDAR each step, no camera)", steps_per_s, "steps/s", lower_is_better=False

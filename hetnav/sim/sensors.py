@@ -26,6 +26,9 @@ __all__ = ["EYE_NUDGES_M", "EYE_PLANE_MARGIN_M", "Camera", "Lidar"]
 EYE_PLANE_MARGIN_M = 1e-4
 EYE_NUDGES_M = tuple(s * k * 2.5e-4 for k in range(1, 9) for s in (1.0, -1.0))
 _NUDGE_REACH_M = max(abs(s) for s in EYE_NUDGES_M) + EYE_PLANE_MARGIN_M
+#: threads PyBullet casts a scan's rays on (each ray on its own: the result is the same for
+#: any count); 2 takes a 360-beam scan from 0.66 to 0.46 ms here, more gains nothing
+RAY_THREADS = 2
 
 
 class Lidar:
@@ -50,7 +53,7 @@ class Lidar:
         tos[:, 0] += cfg.range_max_m * np.cos(ang)
         tos[:, 1] += cfg.range_max_m * np.sin(ang)
         # arrays go in as they are (the same rays, and no list conversion to pay for)
-        hits = self.client.call(p.rayTestBatch, froms, tos)
+        hits = self.client.call(p.rayTestBatch, froms, tos, numThreads=RAY_THREADS)
         frac = np.fromiter((h[2] if h[0] >= 0 else np.inf for h in hits), float, count=n)
         ranges = frac * cfg.range_max_m
         if rng is not None:

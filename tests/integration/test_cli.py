@@ -138,6 +138,9 @@ def test_bench_sensors_writes_its_figures(tmp_path, cli):
 
 
 def test_bench_episode_writes_flat_figures(tmp_path, cli, map_cache):
+    import torch
+
+    threads = torch.get_num_threads()
     js = tmp_path / "e.json"
     rc, text, _ = cli(
         "bench",
@@ -160,10 +163,14 @@ def test_bench_episode_writes_flat_figures(tmp_path, cli, map_cache):
     assert all(not isinstance(v, dict | list) for v in figures.values())  # flat
     assert figures["rtf_lidar"] > 0 and figures["outcome_lidar"] == "success"
     assert figures["stage_ms.lidar.localization"] > 0
+    # one torch thread while it runs, as in suites; the caller's count afterwards
+    assert figures["torch_threads"] == 1 and torch.get_num_threads() == threads
     rc, _, err = cli("bench", "episode", "--configs", "lidar,nope")
     assert rc == 2 and "--configs: unknown configuration 'nope'" in err
     rc, _, err = cli("bench", "episode", "--configs", ",")
     assert rc == 2 and "--configs: none given (known: lidar," in err
+    rc, _, err = cli("bench", "episode", "--threads", "0")
+    assert rc == 2 and "--threads: must be in [1, 256], got 0" in err
 
 
 def test_console_script_and_debug_flag(tmp_path):

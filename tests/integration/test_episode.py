@@ -45,13 +45,32 @@ def _check_log(log: EpisodeLog) -> None:
     json.dumps(log.to_dict())  # serialisable
 
 
-def test_same_seed_same_log_with_the_trained_nets(cache, models):
+def test_same_seed_same_log_with_the_trained_nets(cache, models, monkeypatch):
+    """And the same log whether the depth net runs beside segmentation on its own thread (one
+    torch thread, as in suites) or after it on the loop's."""
+    import torch
+
+    import hetnav.episode as episode_module
+
     # 25 simulated seconds: past the first obstacle's detection and the replan around it
     cfg = EpisodeConfig(
         sensors="fusion", camera_width=256, camera_height=128, map="ground_truth", timeout_s=25.0
     )
-    a = run_episode(_world("corridor-7"), cfg, 3, cache_dir=cache, models=models)
-    b = run_episode(_world("corridor-7"), cfg, 3, cache_dir=cache, models=models)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        side_by_side = episode_module._TrackerPerception._side_by_side()  # two cores or more
+        a = run_episode(_world("corridor-7"), cfg, 3, cache_dir=cache, models=models)
+        with monkeypatch.context() as m:
+            m.setattr(
+                episode_module._TrackerPerception, "_side_by_side", staticmethod(lambda: False)
+            )
+            b = run_episode(_world("corridor-7"), cfg, 3, cache_dir=cache, models=models)
+    finally:
+        torch.set_num_threads(before)
+    if side_by_side:
+        assert "depth_net" in a.timings_ms  # it did run on the helper thread
+    assert "depth_net" not in b.timings_ms
     _check_log(a)
     assert a.to_dict(timings=False) == b.to_dict(timings=False)
     assert a.trajectory["t"], "the episode took no step"
