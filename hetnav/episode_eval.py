@@ -300,7 +300,12 @@ def run(args: argparse.Namespace) -> BenchResult:
         raise UsageError(f"--episodes: must be >= 1, got {args.episodes}")
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    folder = Path(args.worlds) if args.worlds else Path(__file__).resolve().parents[1] / "worlds"
+    if args.worlds:
+        folder = Path(args.worlds)
+    else:
+        from hetnav.worldgen.canonical import worlds_dir
+
+        folder = worlds_dir()
     worlds = sorted(folder.glob("*.json"))
     if not worlds:
         raise UsageError(f"{folder}: no world files (*.json)")

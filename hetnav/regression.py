@@ -91,7 +91,9 @@ FIGURES = (*EXACT, *TOLERANCES)
 
 
 def worlds_dir() -> Path:
-    return Path(__file__).resolve().parents[1] / "worlds"
+    from hetnav.worldgen.canonical import worlds_dir as canonical
+
+    return canonical()
 
 
 #: ``runner(world_file, sensors, seed, settings) -> EpisodeLog``: how an episode is run (the

@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> BenchResult:
     from hetnav.config import EpisodeConfig
     from hetnav.episode import _load_models
     from hetnav.errors import UsageError
+    from hetnav.worldgen.canonical import worlds_dir as canonical_worlds
     from hetnav.worldgen.spec import WorldSpec
 
     if args.seed < 0:
@@ -118,11 +119,7 @@ def run(args: argparse.Namespace) -> BenchResult:
     if not names or unknown:
         what = f"unknown configuration {unknown[0]!r}" if unknown else "none given"
         raise UsageError(f"--configs: {what} (known: {', '.join(CONFIGS)})")
-    world = (
-        Path(args.world)
-        if args.world
-        else Path(__file__).resolve().parents[2] / "worlds" / "corridor-3.json"
-    )
+    world = Path(args.world) if args.world else canonical_worlds() / "corridor-3.json"
     spec = WorldSpec.load(world)
     runs = {name: EpisodeConfig(map=args.map, **CONFIGS[name]) for name in names}
     models = (

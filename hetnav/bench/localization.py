@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -67,7 +66,9 @@ def run(args: argparse.Namespace) -> BenchResult:
     if args.repeat < 1:
         raise UsageError(f"--repeat must be >= 1, got {args.repeat}")
     rep = args.repeat
-    worlds = Path(__file__).resolve().parents[2] / "worlds"
+    from hetnav.worldgen.canonical import worlds_dir
+
+    worlds = worlds_dir()
     spec = WorldSpec.load(worlds / "office-3.json")
     grid = lidar_band_grid(spec)
     with NavEnv(spec, SimConfig(render_camera=False)) as env:

@@ -193,8 +193,9 @@ class Placement:
 WORLDS = ("corridor-7", "corridor-3", "hall-5")
 
 
-def world_by_name(name: str, worlds_dir: Path = Path("worlds")) -> WorldSpec:
-    """One of :data:`WORLDS` (the hall is generated; the corridors are canonical files)."""
+def world_by_name(name: str, worlds_dir: Path | None = None) -> WorldSpec:
+    """One of :data:`WORLDS` (the hall is generated; the corridors are canonical files, from
+    ``worlds_dir``, by default :func:`hetnav.worldgen.canonical.worlds_dir`)."""
     from hetnav.errors import UsageError
     from hetnav.worldgen import generate
 
@@ -202,6 +203,10 @@ def world_by_name(name: str, worlds_dir: Path = Path("worlds")) -> WorldSpec:
         return generate("hall", 5, width_m=14.0, height_m=9.0, fill=0.0)
     if name not in WORLDS:
         raise UsageError(f"--world: unknown world {name!r} (known: {', '.join(WORLDS)})")
+    if worlds_dir is None:
+        from hetnav.worldgen.canonical import worlds_dir as canonical
+
+        worlds_dir = canonical()
     p = Path(worlds_dir) / f"{name}.json"
     if not p.exists():
         raise UsageError(f"{p}: no such world file (--worlds names the folder)")
@@ -230,7 +235,7 @@ def _depth_source(name: str):
 
 def evaluate(
     *,
-    worlds_dir: Path = Path("worlds"),
+    worlds_dir: Path | None = None,
     sources: tuple[str, ...] = SOURCES,
     frames: int = FRAMES,
     seed: int = 0,
@@ -245,7 +250,11 @@ def evaluate(
     from hetnav.sim import NavEnv
 
     fcfg = FusionConfig()
-    worlds = _worlds(worlds_dir)
+    if worlds_dir is None:
+        from hetnav.worldgen.canonical import worlds_dir as canonical
+
+        worlds_dir = canonical()
+    worlds = _worlds(Path(worlds_dir))
     rng_place = np.random.default_rng(seed)
     placements = [
         Placement(
@@ -469,7 +478,7 @@ def _summarise(samples: list[dict[str, Any]]) -> dict[str, Any]:
 
 # -- hetnav eval fusion ---------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--worlds", default="worlds", help="folder of the canonical worlds")
+    p.add_argument("--worlds", default=None, help="folder of the canonical worlds")
     p.add_argument("--frames", type=int, default=FRAMES, help="frames fused per placement")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
@@ -497,7 +506,7 @@ def run(args: argparse.Namespace) -> BenchResult:
     if args.frames < 1:
         raise UsageError(f"--frames must be >= 1, got {args.frames}")
     rep = evaluate(
-        worlds_dir=Path(args.worlds),
+        worlds_dir=Path(args.worlds) if args.worlds else None,
         sources=sources,
         frames=args.frames,
         seed=args.seed,

@@ -73,13 +73,17 @@ def measure(
     segmentation: str = "ground_truth",
     seed: int = 0,
     frames: int = FRAMES,
-    worlds_dir: str | Path = "worlds",
+    worlds_dir: str | Path | None = None,
 ) -> dict[str, Any]:
     """The sample of one placement (the keys of :func:`hetnav.fusion.evaluate.run_placement`);
     the world, the static-map filter and the nets are built once per process."""
     from hetnav.config import FusionConfig
     from hetnav.sim import NavEnv
 
+    if worlds_dir is None:
+        from hetnav.worldgen.canonical import worlds_dir as canonical
+
+        worlds_dir = canonical()
     spec, static = _world(pl.world, str(worlds_dir))
     depth_fn, sigma_fn = _source(source)
     seg = _segmenter() if segmentation == "trained" else None
@@ -92,7 +96,7 @@ def measure(
 # -- hetnav eval placement -------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", default="hall-5", help=f"one of {', '.join(WORLDS)}")
-    p.add_argument("--worlds", default="worlds", help="folder of the canonical worlds")
+    p.add_argument("--worlds", default=None, help="folder of the canonical worlds")
     p.add_argument("--kind", default="box", help=f"one of {', '.join(KIND_DIMS)}")
     p.add_argument("--distance", type=float, default=2.0, help="near face ahead [m]")
     p.add_argument("--lateral", type=float, default=0.0, help="centre's offset left [m]")

@@ -77,7 +77,9 @@ KIDNAP_UPDATES = 30
 
 
 def _worlds_dir() -> Path:
-    return Path(__file__).resolve().parents[2] / "worlds"
+    from hetnav.worldgen.canonical import worlds_dir
+
+    return worlds_dir()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

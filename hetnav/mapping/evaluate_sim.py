@@ -38,7 +38,9 @@ AGREEMENT_TARGET = 0.98
 
 
 def _worlds_dir() -> Path:
-    return Path(__file__).resolve().parents[2] / "worlds"
+    from hetnav.worldgen.canonical import worlds_dir
+
+    return worlds_dir()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -49,6 +49,7 @@ from typing import Any
 from hetnav.config import SENSOR_CONFIGS, EpisodeConfig, from_mapping, read_toml
 from hetnav.errors import ConfigError, HetnavError
 from hetnav.paths import PathEscape, resolve_inside
+from hetnav.worldgen.canonical import worlds_dir
 
 __all__ = [
     "PRESETS",
@@ -64,8 +65,9 @@ __all__ = [
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
 #: the shipped suites (``hetnav suite PRESET``)
 PRESETS = ("smoke", "default", "paper", "heights")
-#: the repository's canonical worlds, where a relative world file is also looked for
-WORLDS_DIR = Path(__file__).resolve().parents[2] / "worlds"
+#: the canonical worlds (the checkout's, or a wheel's installed copy:
+#: :mod:`hetnav.worldgen.canonical`), where a relative world file is also looked for
+WORLDS_DIR = worlds_dir()
 _TOP_KEYS = {
     "name",
     "description",
