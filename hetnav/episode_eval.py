@@ -1,10 +1,11 @@
 """Closed-loop episodes on the canonical worlds, per sensor configuration (``hetnav eval
 episodes``).
 
-Episode ``k`` of ``--episodes N`` runs in canonical world ``k mod W`` (``worlds/``, sorted)
-with seed ``k``; its two new obstacles take the next kinds of the obstacle library in turn
-(so every kind appears about equally often) and their sizes and heights are drawn per
-episode. Every configuration runs the same episodes (same world, seed, obstacles, noise).
+Episode ``k`` of ``--episodes N`` (``k`` from ``--first``, 0 by default) runs in canonical
+world ``k mod W`` (``worlds/``, sorted) with seed ``k``; its two new obstacles take the next
+kinds of the obstacle library in turn (so every kind appears about equally often) and their
+sizes and heights are drawn per episode. Every configuration runs the same episodes (same
+world, seed, obstacles, noise).
 
 Figures per configuration ``C``:
 
@@ -44,6 +45,13 @@ SUCCESS_TARGET = 0.95
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=40, help="episodes per configuration (40)")
+    p.add_argument(
+        "--first",
+        type=int,
+        default=0,
+        help="the first episode's number (0): --first 40 --episodes 40 runs episodes 40-79, "
+        "the next 40 after a default run, to widen a sample",
+    )
     p.add_argument(
         "--configs", default=",".join(CONFIGS), help=f"comma-separated ({','.join(CONFIGS)})"
     )
@@ -94,14 +102,16 @@ def run_matrix(
     cache: str | None = None,
     logs: str | None = None,
     progress: bool = True,
+    first: int = 0,
 ) -> list[dict[str, Any]]:
-    """Run every configuration on the same ``episodes``; one summary dict per episode."""
+    """Run every configuration on the same ``episodes`` (numbers ``first`` on); one summary
+    dict per episode."""
     from tqdm import tqdm
 
     tasks = [
         (str(worlds[k % len(worlds)]), {**base, "sensors": c}, k, cache, logs)
         for c in configs
-        for k in range(episodes)
+        for k in range(first, first + episodes)
     ]
     out: list[dict[str, Any]] = []
     bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress)
@@ -300,6 +310,8 @@ def run(args: argparse.Namespace) -> BenchResult:
         raise UsageError(f"--episodes: must be >= 1, got {args.episodes}")
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.first < 0:
+        raise UsageError(f"--first: must be >= 0, got {args.first}")
     if args.worlds:
         folder = Path(args.worlds)
     else:
@@ -318,11 +330,20 @@ def run(args: argparse.Namespace) -> BenchResult:
         "map": args.map,
     }
     results = run_matrix(
-        worlds, configs, args.episodes, base, workers=args.workers, cache=args.cache, logs=args.logs
+        worlds,
+        configs,
+        args.episodes,
+        base,
+        workers=args.workers,
+        cache=args.cache,
+        logs=args.logs,
+        first=args.first,
     )
     res = summarise(results, configs)
     res.notes.append(
-        f"{args.episodes} episodes per configuration over {len(worlds)} worlds in {folder}, "
+        f"{args.episodes} episodes per configuration"
+        + (f" (numbers {args.first}-{args.first + args.episodes - 1})" if args.first else "")
+        + f" over {len(worlds)} worlds in {folder}, "
         f"camera {w}x{h}, segmentation {args.seg}, depth {args.depth}, map {args.map}"
     )
     return res

@@ -64,3 +64,21 @@ def test_the_table_reaches_the_written_file(tmp_path):
     res = summarise([_r("fusion", 0, "success")], ("fusion",))
     md = emit(res, json_path=None, out_dir=tmp_path, command="eval")
     assert "## Episodes" in md.read_text()
+
+
+def test_first_numbers_the_episodes_on(monkeypatch):
+    from pathlib import Path
+
+    import hetnav.episode_eval as ev
+
+    monkeypatch.setattr(ev, "_worker", lambda task: {"world": task[0], "seed": task[2]})
+    worlds = [Path("a.json"), Path("b.json"), Path("c.json")]
+    got = ev.run_matrix(worlds, ("fusion",), 4, {}, first=40, progress=False)
+    # episode k: world k mod 3, seed k; the same episodes as 40-43 of a longer run
+    assert [(r["world"], r["seed"]) for r in got] == [
+        ("b.json", 40),
+        ("c.json", 41),
+        ("a.json", 42),
+        ("b.json", 43),
+    ]
+    assert got == ev.run_matrix(worlds, ("fusion",), 44, {}, progress=False)[40:]
