@@ -19,8 +19,9 @@ after segmentation; ``depth_net`` is the net's own time on its thread, overlappi
 segmentation (so the stages add up to more than the loop). With more threads the nets run one
 after the other, each on all of them (their outputs then differ from the suites' in the last
 bits). On 2 cores one thread side by side is faster at 512x256, where the two nets take about
-as long, and slower at 256x128, where the depth net's mirrored pair takes twice the
-segmentation's time.
+as long (1.72x against 1.52x with 2 threads, one run after the other on 2026-12-21), and no
+faster at 256x128, where the depth net's mirrored pair takes about twice the segmentation's
+time (2.86x against 2.95x).
 
 The reference is the renderer itself, in the same run: the RTF of a loop that did nothing
 but render the camera frames (``floor = simulated time / render time``); ``of_floor`` is the
