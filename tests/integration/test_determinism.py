@@ -1,6 +1,7 @@
 """Same suite, same seed, same metrics: the ``smoke`` preset (LiDAR-only and the full fusion
 stack with the shipped nets) run in this process with one worker and on Ray with two worker
-processes gives the same result lines and the same episode logs, bit for bit, wall times aside.
+processes (on the local pool where Ray is not installed) gives the same result lines and the
+same episode logs, bit for bit, wall times aside.
 
 The local pool with two workers against one is tests/integration/test_suite.py's
 ``test_two_workers_give_the_same_results``. Ray runs through the CLI in a child process, so
@@ -37,13 +38,16 @@ def _what_counts(out) -> tuple[list[dict], dict[str, dict]]:
 
 @pytest.mark.slow
 def test_the_smoke_suite_is_the_same_across_reruns_worker_counts_and_backends(tmp_path, map_cache):
-    pytest.importorskip("ray", reason="Ray is the optional `ray` extra")
+    import importlib.util
+
     suite = resolve_suite("smoke")
     one = tmp_path / "one-worker"
     run = run_suite(suite, one, progress=False, cache_dir=str(map_cache), workers=1)
     assert run.ok == run.total == len(suite.episodes())
-    ray_out = tmp_path / "ray-two-workers"
-    args = ["suite", "smoke", "--out", str(ray_out), "--workers", "2", "--backend", "ray"]
+    # two worker processes on Ray (the optional `ray` extra), else on the local pool
+    backend = "ray" if importlib.util.find_spec("ray") is not None else "local"
+    two = tmp_path / f"{backend}-two-workers"
+    args = ["suite", "smoke", "--out", str(two), "--workers", "2", "--backend", backend]
     r = subprocess.run(
         [sys.executable, "-m", "hetnav.cli", *args, "--cache", str(map_cache), "--quiet"],
         cwd=REPO,
@@ -55,7 +59,7 @@ def test_the_smoke_suite_is_the_same_across_reruns_worker_counts_and_backends(tm
     assert r.returncode == 0, r.stderr
     ref_lines, ref_logs = _what_counts(one)
     assert {d["config"] for d in ref_lines} == {"lidar", "fusion"}
-    lines, logs = _what_counts(ray_out)
-    assert lines == ref_lines, "Ray: result lines differ from one worker's"
+    lines, logs = _what_counts(two)
+    assert lines == ref_lines, f"{backend}: result lines differ from one worker's"
     for eid, log in ref_logs.items():
-        assert logs[eid] == log, f"Ray: the log of {eid} differs from one worker's"
+        assert logs[eid] == log, f"{backend}: the log of {eid} differs from one worker's"
