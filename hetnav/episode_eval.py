@@ -312,12 +312,9 @@ def run(args: argparse.Namespace) -> BenchResult:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if args.first < 0:
         raise UsageError(f"--first: must be >= 0, got {args.first}")
-    if args.worlds:
-        folder = Path(args.worlds)
-    else:
-        from hetnav.worldgen.canonical import worlds_dir
+    from hetnav.worldgen.canonical import worlds_folder
 
-        folder = worlds_dir()
+    folder = worlds_folder(args.worlds)
     worlds = sorted(folder.glob("*.json"))
     if not worlds:
         raise UsageError(f"{folder}: no world files (*.json)")

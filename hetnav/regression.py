@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from hetnav.fileio import atomic_json
+from hetnav.worldgen.canonical import worlds_dir
 
 __all__ = [
     "BASELINE_FILE",
@@ -88,12 +89,6 @@ RATES: tuple[RegressionRate, ...] = (
     ),
 )
 FIGURES = (*EXACT, *TOLERANCES)
-
-
-def worlds_dir() -> Path:
-    from hetnav.worldgen.canonical import worlds_dir as canonical
-
-    return canonical()
 
 
 #: ``runner(world_file, sensors, seed, settings) -> EpisodeLog``: how an episode is run (the

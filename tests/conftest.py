@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -69,6 +71,24 @@ def map_cache(tmp_path_factory) -> Path:
 def hetnav_cache(map_cache) -> str:
     """The pytest plugin's episodes use the run's own map cache too."""
     return str(map_cache)
+
+
+@pytest.fixture
+def cli_process():
+    """Run ``python -m hetnav.cli ARGV...`` in a child process from the repository root:
+    returns its ``subprocess.CompletedProcess`` (text, stdout and stderr captured)."""
+
+    def run(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "hetnav.cli", *argv],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
+
+    return run
 
 
 @pytest.fixture

@@ -203,11 +203,9 @@ def world_by_name(name: str, worlds_dir: Path | None = None) -> WorldSpec:
         return generate("hall", 5, width_m=14.0, height_m=9.0, fill=0.0)
     if name not in WORLDS:
         raise UsageError(f"--world: unknown world {name!r} (known: {', '.join(WORLDS)})")
-    if worlds_dir is None:
-        from hetnav.worldgen.canonical import worlds_dir as canonical
+    from hetnav.worldgen.canonical import worlds_folder
 
-        worlds_dir = canonical()
-    p = Path(worlds_dir) / f"{name}.json"
+    p = worlds_folder(worlds_dir) / f"{name}.json"
     if not p.exists():
         raise UsageError(f"{p}: no such world file (--worlds names the folder)")
     return WorldSpec.load(p)
@@ -250,11 +248,9 @@ def evaluate(
     from hetnav.sim import NavEnv
 
     fcfg = FusionConfig()
-    if worlds_dir is None:
-        from hetnav.worldgen.canonical import worlds_dir as canonical
+    from hetnav.worldgen.canonical import worlds_folder
 
-        worlds_dir = canonical()
-    worlds = _worlds(Path(worlds_dir))
+    worlds = _worlds(worlds_folder(worlds_dir))
     rng_place = np.random.default_rng(seed)
     placements = [
         Placement(
@@ -506,7 +502,7 @@ def run(args: argparse.Namespace) -> BenchResult:
     if args.frames < 1:
         raise UsageError(f"--frames must be >= 1, got {args.frames}")
     rep = evaluate(
-        worlds_dir=Path(args.worlds) if args.worlds else None,
+        worlds_dir=args.worlds,
         sources=sources,
         frames=args.frames,
         seed=args.seed,

@@ -79,12 +79,9 @@ def measure(
     the world, the static-map filter and the nets are built once per process."""
     from hetnav.config import FusionConfig
     from hetnav.sim import NavEnv
+    from hetnav.worldgen.canonical import worlds_folder
 
-    if worlds_dir is None:
-        from hetnav.worldgen.canonical import worlds_dir as canonical
-
-        worlds_dir = canonical()
-    spec, static = _world(pl.world, str(worlds_dir))
+    spec, static = _world(pl.world, str(worlds_folder(worlds_dir)))
     depth_fn, sigma_fn = _source(source)
     seg = _segmenter() if segmentation == "trained" else None
     rng = np.random.default_rng([seed, SOURCES.index(source)])

@@ -37,6 +37,7 @@ from hetnav.config import AmclConfig, load_toml
 from hetnav.errors import UsageError
 from hetnav.metrics import rmse, wilson_interval
 from hetnav.rng import stream
+from hetnav.worldgen.canonical import worlds_dir
 from hetnav.worldgen.spec import WorldSpec
 
 __all__ = ["SIM_AMCL_CONFIG", "add_arguments", "run"]
@@ -76,12 +77,6 @@ GLOBAL_UPDATES = 20
 KIDNAP_UPDATES = 30
 
 
-def _worlds_dir() -> Path:
-    from hetnav.worldgen.canonical import worlds_dir
-
-    return worlds_dir()
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--worlds",
@@ -103,7 +98,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _load_world(name: str) -> WorldSpec:
     path = Path(name)
     if not path.suffix:
-        path = _worlds_dir() / f"{name}.json"
+        path = worlds_dir() / f"{name}.json"
     if not path.is_file():
         raise UsageError(f"{name}: no such world (looked for {path})")
     return WorldSpec.load(path)

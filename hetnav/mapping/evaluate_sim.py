@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from hetnav.bench.common import BenchResult, Row
+from hetnav.worldgen.canonical import worlds_dir
 
 __all__ = ["DEFAULT_WORLDS", "MapScores", "add_arguments", "run", "score_map"]
 
@@ -35,12 +36,6 @@ __all__ = ["DEFAULT_WORLDS", "MapScores", "add_arguments", "run", "score_map"]
 DEFAULT_WORLDS = ("office-3", "corridor-3")
 ATE_TARGET_M = 0.05
 AGREEMENT_TARGET = 0.98
-
-
-def _worlds_dir() -> Path:
-    from hetnav.worldgen.canonical import worlds_dir
-
-    return worlds_dir()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,7 +56,7 @@ def _world_path(name: str) -> Path:
     p = Path(name)
     if p.suffix == ".json" or p.exists():
         return p
-    return _worlds_dir() / f"{name}.json"
+    return worlds_dir() / f"{name}.json"
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ EYE_PLANE_MARGIN_M = 1e-4
 EYE_NUDGES_M = tuple(s * k * 2.5e-4 for k in range(1, 9) for s in (1.0, -1.0))
 _NUDGE_REACH_M = max(abs(s) for s in EYE_NUDGES_M) + EYE_PLANE_MARGIN_M
 #: threads PyBullet casts a scan's rays on (each ray on its own: the result is the same for
-#: any count); 2 takes a 360-beam scan from 0.66 to 0.46 ms here, more gains nothing
+#: any count); on this 2-core machine 2 takes a 360-beam scan from 0.66 to 0.46 ms
 RAY_THREADS = 2
 
 

@@ -12,7 +12,7 @@ import sys
 import sysconfig
 from pathlib import Path
 
-__all__ = ["installed_worlds_dirs", "worlds_dir"]
+__all__ = ["installed_worlds_dirs", "worlds_dir", "worlds_folder"]
 
 #: the checkout's folder (beside the ``hetnav`` package)
 CHECKOUT_WORLDS = Path(__file__).resolve().parents[2] / "worlds"
@@ -44,3 +44,9 @@ def worlds_dir() -> Path:
         if any(d.glob("*.json")):
             return d
     return CHECKOUT_WORLDS
+
+
+def worlds_folder(given: str | Path | None) -> Path:
+    """``given`` (a ``--worlds`` argument, a ``worlds_dir=`` parameter) as a path, or the
+    canonical worlds' folder when it is None or empty."""
+    return Path(given) if given else worlds_dir()

@@ -10,17 +10,12 @@ this process never starts (and never shuts down) Ray's core worker: see test_sui
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from hetnav.episode import EpisodeLog
 from hetnav.suite import resolve_suite, run_suite
 from hetnav.suite.runner import TIMING_KEYS, final_results
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 def _what_counts(out) -> tuple[list[dict], dict[str, dict]]:
@@ -37,7 +32,9 @@ def _what_counts(out) -> tuple[list[dict], dict[str, dict]]:
 
 
 @pytest.mark.slow
-def test_the_smoke_suite_is_the_same_across_reruns_worker_counts_and_backends(tmp_path, map_cache):
+def test_the_smoke_suite_is_the_same_across_reruns_worker_counts_and_backends(
+    tmp_path, map_cache, cli_process
+):
     import importlib.util
 
     suite = resolve_suite("smoke")
@@ -48,14 +45,7 @@ def test_the_smoke_suite_is_the_same_across_reruns_worker_counts_and_backends(tm
     backend = "ray" if importlib.util.find_spec("ray") is not None else "local"
     two = tmp_path / f"{backend}-two-workers"
     args = ["suite", "smoke", "--out", str(two), "--workers", "2", "--backend", backend]
-    r = subprocess.run(
-        [sys.executable, "-m", "hetnav.cli", *args, "--cache", str(map_cache), "--quiet"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=900,
-        check=False,
-    )
+    r = cli_process(*args, "--cache", str(map_cache), "--quiet", timeout=900)
     assert r.returncode == 0, r.stderr
     ref_lines, ref_logs = _what_counts(one)
     assert {d["config"] for d in ref_lines} == {"lidar", "fusion"}

@@ -475,36 +475,24 @@ def _ray_installed() -> bool:
 
 
 @pytest.mark.slow
-def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path):
+def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path, cli_process):
     if not _ray_installed():
         pytest.skip("Ray is the optional `ray` extra")
     path, want = reference
     out = tmp_path / "ray"
     args = ["suite", str(path), "--out", str(out), "--workers", "2", "--backend", "ray"]
-    r = subprocess.run(
-        [sys.executable, "-m", "hetnav.cli", *args, "--quiet"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
+    r = cli_process(*args, "--quiet")
     assert r.returncode == 0, r.stderr
     assert _lines(out) == want
 
 
-def test_ray_absent_or_unreachable_is_a_one_line_error(reference, tmp_path):
+def test_ray_absent_or_unreachable_is_a_one_line_error(reference, tmp_path, cli_process):
     path, _ = reference
     # nothing listens on port 9; without Ray the backend itself is the error
     args = ["--address", "127.0.0.1:9"] if _ray_installed() else []
-    r = subprocess.run(
-        [sys.executable, "-m", "hetnav.cli", "suite", str(path), "--out", str(tmp_path / "r")]
-        + ["--backend", "ray", "--quiet", *args],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
+    out = str(tmp_path / "r")
+    r = cli_process(
+        "suite", str(path), "--out", out, "--backend", "ray", "--quiet", *args, timeout=300
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Ray" in r.stderr, r.stderr
 
