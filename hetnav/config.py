@@ -811,6 +811,11 @@ class FusionConfig:
     # with ``triangulate``: the objects' horizontal rims too (a slab's underside, a box's
     # base), which range what is straight ahead, where the vertical edges have no parallax
     triangulate_rims: bool = True
+    # drop obstacle pixels that the depth put on the floor behind where their object meets
+    # it (hetnav.fusion.measurements, "Floor contact"): points below ``floor_band_m`` beyond
+    # the floor range of their column's lowest pixel; off: the paper's method alone
+    floor_contact: bool = False
+    floor_band_m: float = 0.05
 
     def __post_init__(self) -> None:
         for f in (
@@ -829,6 +834,7 @@ class FusionConfig:
             "static_tolerance_m",
             "gate_chi2",
             "init_sigma_m",
+            "floor_band_m",
         ):
             _positive(f, getattr(self, f))
         _nonneg("process_sigma_m_per_s", self.process_sigma_m_per_s)

@@ -379,6 +379,7 @@ class _TrackerPerception(_Perception):
             depth_behind_lidar_m=DEPTH_BEHIND_LIDAR_M,
             drop_mapped=True,
             triangulate=True,
+            floor_contact=True,
         )
         self.use_lidar = cfg.sensors in ("lidar", "fusion")
         self.use_camera = cfg.sensors in ("camera", "fusion")

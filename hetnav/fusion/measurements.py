@@ -11,6 +11,30 @@ the world frame, gridded at 4 cm and radius-filtered (Fig. 5). The competitive m
 the centroid of the points inside the ROI of +-12 cm about the LiDAR plane; an obstacle with
 no points there (entirely below or above the plane) is measured by its whole cloud's centroid
 and can only ever be a camera-only track.
+
+Floor contact (``FusionConfig.floor_contact``, on in closed loop): the floor is the plane
+``z = 0`` of the world frame and the camera's height above it is known, so the ray through an
+image pixel below the horizon meets the floor at a known horizontal range. An obstacle rests
+on the floor or floats above it; either way the lowest of its pixels in an image column is
+where it is nearest the floor in that column, and its visible surface at floor height lies
+there, at that pixel's floor range (a box's front edge, a leg's foot), never behind it:
+what is behind a contact and at floor height is under the obstacle, out of sight. Monocular
+depth breaks this for low and thin obstacles: the trained Monodepth gives a low box's or a
+slab's pixels the depth of the floor around them, which back-projects them onto the floor,
+smeared over metres behind the obstacle along their rays (office-4 seed 62: a slab 5 to
+28 cm above the floor at x = 3.7-4.1 m became a cloud from x = 3.7 to 6.8 m at heights of
+-0.06 to 0.08 m; seed 54: a low box at x = 6.5-7.2 m, one from 6.5 to 9.2 m), and the
+footprint closes a door the obstacle leaves open. With the option, an obstacle pixel whose
+point lies below ``floor_band_m`` and farther than the floor range of its column's lowest
+pixel (taken ``FLOOR_CONTACT_SLACK_PX`` rows up, which absorbs the rows' quantisation and a
+mask's ragged rim) is dropped before gridding: what is left of a smeared object is its
+contact line, where it is. The outline's edges and rims stay those of the whole mask.
+
+On 100 images of the stereo test split, with instances as the connected components of the
+obstacle labels, it drops 0.1 % of the obstacle pixels of the ground-truth depth, all in
+their lowest 5 cm (a chair's foot that shows behind a nearer foot, the base of an object that
+one component merges with a nearer one), and 7.2 % of those of the trained depth, whose
+relative error is 1.95 on average (median 0.42) against 0.81 (0.20) for the pixels it keeps.
 """
 
 from __future__ import annotations
@@ -259,11 +283,18 @@ def camera_objects(
     # every obstacle pixel back-projected at once (Eq. 6), then split per instance
     cam = back_project(np.stack([u, v], axis=-1), d_all[v, u], intrinsics)
     world = transform_points(T_world_camera, cam)
+    # the floor contact drops points, not pixels: the outline (edges, rims) stays the mask's
+    keep = (
+        ~behind_floor_contact(u, v, ids, world, intrinsics, T_world_camera, config.floor_band_m)
+        if config.floor_contact
+        else None
+    )
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     ends = np.r_[starts[1:], len(ids)]
     for a, b in zip(starts, ends, strict=True):
         i = int(ids[a])
-        cloud = filter_cloud(world[a:b], config.grid_m, config.radius_m, config.min_neighbors)
+        k = slice(a, b) if keep is None else np.flatnonzero(keep[a:b]) + a
+        cloud = filter_cloud(world[k], config.grid_m, config.radius_m, config.min_neighbors)
         if len(cloud) < config.min_cloud_points:
             continue
         dirs, ok = _edge_rays(u[a:b], v[a:b], i, inst, intrinsics, T_world_camera)
@@ -278,7 +309,7 @@ def camera_objects(
                 roi=roi,
                 z=z,
                 in_plane=bool(roi.any()),
-                depth_m=float(np.median(cam[a:b, 2])),
+                depth_m=float(np.median(cam[k, 2])),
                 camera_xy=T_world_camera[:2, 3].copy(),
                 camera_z=float(T_world_camera[2, 3]),
                 instance=i,
@@ -289,6 +320,49 @@ def camera_objects(
                 rims=_rim_rays(u[a:b], v[a:b], i, inst, intrinsics, T_world_camera),
             )
         )
+    return out
+
+
+#: rows above an object's lowest pixel in a column at which its floor contact is taken
+FLOOR_CONTACT_SLACK_PX = 1.5
+
+
+def behind_floor_contact(
+    u: np.ndarray,
+    v: np.ndarray,
+    ids: np.ndarray,
+    world: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_world_camera: np.ndarray,
+    band_m: float,
+) -> np.ndarray:
+    """Which obstacle pixels ``(u, v)`` of instances ``ids``, back-projected to ``world
+    (N, 3)``, lie on the floor behind their object's floor contact (module docstring, *Floor
+    contact*): below ``band_m`` and farther (horizontal range from the camera) than where the
+    ray through their column's lowest pixel of the same instance, ``FLOOR_CONTACT_SLACK_PX``
+    rows up, meets the plane ``z = 0``. A column whose lowest pixel looks at or above the
+    horizon has no contact and drops nothing."""
+    u = np.asarray(u, dtype=np.int64)
+    v = np.asarray(v, dtype=np.int64)
+    ids = np.asarray(ids, dtype=np.int64)
+    out = np.zeros(len(u), dtype=bool)
+    low = world[:, 2] < band_m
+    if not low.any():
+        return out
+    # the lowest row of each (instance, column)
+    key = ids * (int(u.max()) + 1) + u
+    uniq, inv = np.unique(key, return_inverse=True)
+    bottom = np.full(len(uniq), -1, dtype=np.int64)
+    np.maximum.at(bottom, inv, v)
+    uv = np.stack([u, bottom[inv] - FLOOR_CONTACT_SLACK_PX], axis=-1)
+    ray = back_project(uv, np.ones(len(u)), intrinsics) @ T_world_camera[:3, :3].T
+    c = T_world_camera[:3, 3]
+    down = ray[:, 2] < 0.0
+    # horizontal range at which each contact ray meets the floor (inf at or above the horizon)
+    contact = np.full(len(u), np.inf)
+    contact[down] = c[2] / -ray[down, 2] * np.hypot(ray[down, 0], ray[down, 1])
+    rng = np.hypot(world[:, 0] - c[0], world[:, 1] - c[1])
+    out[:] = low & (rng > contact)
     return out
 
 
