@@ -12,9 +12,10 @@ the centroid of the points inside the ROI of +-12 cm about the LiDAR plane; an o
 no points there (entirely below or above the plane) is measured by its whole cloud's centroid
 and can only ever be a camera-only track.
 
-Floor contact (``FusionConfig.floor_contact``, on in closed loop): the floor is the plane
-``z = 0`` of the world frame and the camera's height above it is known, so the ray through an
-image pixel below the horizon meets the floor at a known horizontal range. An obstacle rests
+Floor contact (``FusionConfig.floor_contact``; off in closed loop for now, and
+``hetnav.episode.FLOOR_CONTACT`` says why): the floor is the plane ``z = 0`` of the world
+frame and the camera's height above it is known, so the ray through an image pixel below the
+horizon meets the floor at a known horizontal range. An obstacle rests
 on the floor or floats above it; either way the lowest of its pixels in an image column is
 where it is nearest the floor in that column, and its visible surface at floor height lies
 there, at that pixel's floor range (a box's front edge, a leg's foot), never behind it:
