@@ -6,6 +6,20 @@ at ``(x_l, y_l)`` in the robot's frame and ``L^2 = x_l^2 + y_l^2``, the arc's cu
 (``L = clip(lookahead_time_s * v, lookahead_min_m, lookahead_max_m)``, as nav2's regulated
 pure pursuit); speed is regulated down on tight curvature and on approach to the goal, and a
 heading error beyond ``rotate_in_place_rad`` turns the robot on the spot first.
+
+Corners: the arc toward a look-ahead point beyond a corner of the path cuts the corner, by
+about as much as the chord from the robot to that point passes inside the corner's vertex.
+A planned path may pass a wall's corner with only a few centimetres more than the robot's
+radius (the costmap's inscribed zone), so with ``corner_tolerance_m > 0`` the look-ahead is
+shortened (by a factor ``0.8`` a step, down to ``lookahead_min_m``) until no vertex of the
+path between the robot's projection and the look-ahead point lies farther than
+``corner_tolerance_m`` from that chord: the robot then turns at the corner, slower (the
+curvature regulation) or on the spot, instead of before it. On straight stretches nothing
+changes. The floor ``lookahead_min_m`` bounds what it can do: a right-angle corner is still
+cut by 0.11 m instead of 0.15 m (``tests/unit/control/test_pure_pursuit.py``). In
+corridor-3 fusion seed 2 at 256x128 with the floor contact on, the plain look-ahead cut a
+left turn by 0.17 m and hit the wall corner the path passed with 5 cm to spare; with the
+tolerance the episode succeeds.
 """
 
 from __future__ import annotations
@@ -32,6 +46,9 @@ class PurePursuitConfig:
     min_approach_speed: float = 0.08  # [m/s]
     rotate_in_place_rad: float = 0.9
     goal_tolerance_m: float = 0.2
+    # the look-ahead chord may pass at most this far from the path's vertices it skips [m];
+    # 0: off (the plain speed-proportional look-ahead)
+    corner_tolerance_m: float = 0.05
 
     def __post_init__(self) -> None:
         for f in (
@@ -49,6 +66,8 @@ class PurePursuitConfig:
                 raise ValueError(f"{f}: must be > 0, got {v}")
         if self.lookahead_max_m < self.lookahead_min_m:
             raise ValueError("lookahead_max_m: must be >= lookahead_min_m")
+        if not (math.isfinite(self.corner_tolerance_m) and self.corner_tolerance_m >= 0):
+            raise ValueError(f"corner_tolerance_m: must be >= 0, got {self.corner_tolerance_m}")
 
 
 class PurePursuit:
@@ -112,6 +131,23 @@ class PurePursuit:
         goal = self.path[-1]
         return math.hypot(pose.x - goal[0], pose.y - goal[1]) <= self.config.goal_tolerance_m
 
+    def _cuts_corner(self, xy: np.ndarray, target: np.ndarray, lookahead: float) -> bool:
+        """Whether a vertex of the path strictly between the robot's projection and the
+        look-ahead point ``lookahead`` beyond it lies farther than ``corner_tolerance_m``
+        from the chord ``xy`` to ``target``."""
+        lo, hi = self._progress, self._progress + lookahead
+        i = np.flatnonzero((self._cum > lo + 1e-9) & (self._cum < hi - 1e-9))
+        if not len(i):
+            return False
+        ab = target - xy
+        n2 = float(ab @ ab)
+        if n2 < 1e-18:
+            return False
+        rel = self.path[i] - xy
+        t = np.clip(rel @ ab / n2, 0.0, 1.0)
+        off = rel - t[:, None] * ab
+        return bool((np.hypot(off[:, 0], off[:, 1]) > self.config.corner_tolerance_m).any())
+
     def command(self, pose: Pose2D) -> tuple[float, float]:
         """``(v [m/s], w [rad/s])`` toward the look-ahead point from ``pose``."""
         c = self.config
@@ -124,6 +160,10 @@ class PurePursuit:
             np.clip(c.lookahead_time_s * max(self._v, 0.1), c.lookahead_min_m, c.lookahead_max_m)
         )
         target = self.point_at(self._progress + lookahead)
+        if c.corner_tolerance_m > 0:
+            while lookahead > c.lookahead_min_m and self._cuts_corner(xy, target, lookahead):
+                lookahead = max(0.8 * lookahead, c.lookahead_min_m)
+                target = self.point_at(self._progress + lookahead)
         dx, dy = target[0] - pose.x, target[1] - pose.y
         cth, sth = math.cos(pose.theta), math.sin(pose.theta)
         xl, yl = cth * dx + sth * dy, -sth * dx + cth * dy

@@ -45,6 +45,9 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
   only the points within that much range (from the camera) behind its farthest scan point
   (:func:`trim_behind`): a depth that smears the object along its rays, or a segment that
   runs on into something behind it, does not stretch its footprint across a passage.
+* ``FusionConfig.floor_contact``: camera points the depth put on the floor behind where
+  their object meets it are dropped before gridding
+  (:func:`~hetnav.fusion.measurements.behind_floor_contact`; not yet on in closed loop).
 * ``FusionConfig.drop_mapped``: a camera object in the scan plane whose returns the static
   map explains, at the camera's range within two sigmas, is the map's own obstacle (a crate
   of the hall, a mapped chair) and makes no track.

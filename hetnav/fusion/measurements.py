@@ -346,10 +346,9 @@ def behind_floor_contact(
     u = np.asarray(u, dtype=np.int64)
     v = np.asarray(v, dtype=np.int64)
     ids = np.asarray(ids, dtype=np.int64)
-    out = np.zeros(len(u), dtype=bool)
     low = world[:, 2] < band_m
     if not low.any():
-        return out
+        return low
     # the lowest row of each (instance, column)
     key = ids * (int(u.max()) + 1) + u
     uniq, inv = np.unique(key, return_inverse=True)
@@ -362,9 +361,7 @@ def behind_floor_contact(
     # horizontal range at which each contact ray meets the floor (inf at or above the horizon)
     contact = np.full(len(u), np.inf)
     contact[down] = c[2] / -ray[down, 2] * np.hypot(ray[down, 0], ray[down, 1])
-    rng = np.hypot(world[:, 0] - c[0], world[:, 1] - c[1])
-    out[:] = low & (rng > contact)
-    return out
+    return low & (np.hypot(world[:, 0] - c[0], world[:, 1] - c[1]) > contact)
 
 
 #: bearing sigma of an outline edge [px]: half a pixel of quantisation plus mask noise
