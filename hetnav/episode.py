@@ -119,12 +119,9 @@ DEPTH_BEHIND_LIDAR_M = 1.0
 #: cloud and one depth scale, and their footprint closes the passage between them
 SPLIT_BY_COLOUR = True
 #: drop obstacle points the depth put on the floor behind their object's floor contact
-#: (hetnav.fusion.measurements, "Floor contact"). Off: on, office-4 seeds 54 and 62 (no_path,
-#: a low box and a slab smeared over the floor) succeed, but the regression episode
-#: corridor-3 fusion seed 2 at 256x128 ends in a collision with a wall corner that its
-#: replanned path passes with 5 cm to spare (pure pursuit cuts it); it waits for a follower
-#: that keeps its clearance at corners
-FLOOR_CONTACT = False
+#: (hetnav.fusion.measurements, "Floor contact"): office-4 seeds 54 and 62 (no_path, a low
+#: box and a slab smeared over the floor and across a door) succeed with it
+FLOOR_CONTACT = True
 #: a global belief is not trusted before this many filter updates
 GLOBAL_MIN_UPDATES = 10
 #: AMCL's particle cap when tracking from the known start
