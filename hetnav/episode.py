@@ -119,9 +119,14 @@ DEPTH_BEHIND_LIDAR_M = 1.0
 #: cloud and one depth scale, and their footprint closes the passage between them
 SPLIT_BY_COLOUR = True
 #: drop obstacle points the depth put on the floor behind their object's floor contact
-#: (hetnav.fusion.measurements, "Floor contact"): office-4 seeds 54 and 62 (no_path, a low
-#: box and a slab smeared over the floor and across a door) succeed with it
-FLOOR_CONTACT = True
+#: (hetnav.fusion.measurements, "Floor contact"). Off: on, office-4 seeds 54 and 62 (no_path:
+#: a low box and a slab the depth smeared over the floor and across a door) succeed, but
+#: the smear it removes also kept the robot away from obstacles the depth puts too far: in
+#: office-4 seed 86 an overhang (0.34-0.53 m) that no belief covers is then driven into
+#: (no_path without it). Fusion, seeds 0-93 with it (and the follower's corner tolerance
+#: 0.05 m): 38/40, 35/40, 11/13 with two overhang collisions (one, hall-0 seed 83, happens
+#: without it too); without it (stop 24): 39/40 and 33/40
+FLOOR_CONTACT = False
 #: a global belief is not trusted before this many filter updates
 GLOBAL_MIN_UPDATES = 10
 #: AMCL's particle cap when tracking from the known start

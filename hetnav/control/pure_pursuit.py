@@ -15,11 +15,15 @@ shortened (by a factor ``0.8`` a step, down to ``lookahead_min_m``) until no ver
 path between the robot's projection and the look-ahead point lies farther than
 ``corner_tolerance_m`` from that chord: the robot then turns at the corner, slower (the
 curvature regulation) or on the spot, instead of before it. On straight stretches nothing
-changes. The floor ``lookahead_min_m`` bounds what it can do: a right-angle corner is still
-cut by 0.11 m instead of 0.15 m (``tests/unit/control/test_pure_pursuit.py``). In
-corridor-3 fusion seed 2 at 256x128 with the floor contact on, the plain look-ahead cut a
-left turn by 0.17 m and hit the wall corner the path passed with 5 cm to spare; with the
-tolerance the episode succeeds.
+changes. The floor ``lookahead_min_m`` bounds what it can do: at 0.05 m a right-angle corner
+is still cut by 0.11 m instead of 0.15 m (``tests/unit/control/test_pure_pursuit.py``).
+
+It is off by default: no sample of episodes has measured it on its own. In corridor-3 fusion
+seed 2 at 256x128 with the floor contact on, the plain look-ahead cut a left turn by 0.17 m
+and hit the wall corner the path passed with 5 cm to spare, and a tolerance of 0.05 or
+0.10 m succeeds; but at 0.05 m the global-localization episode office-3 oracle seed 1 (its
+estimate 0.25 m off after converging) hits a wall that the plain look-ahead misses by 4 cm
+(0.08 and 0.10 m: success, 0.12 m clearance).
 """
 
 from __future__ import annotations
@@ -50,8 +54,8 @@ class PurePursuitConfig:
     # from the estimated goal and 0.33 m from the true one)
     goal_tolerance_m: float = 0.1
     # the look-ahead chord may pass at most this far from the path's vertices it skips [m];
-    # 0: off (the plain speed-proportional look-ahead)
-    corner_tolerance_m: float = 0.05
+    # 0 (the default): off, the plain speed-proportional look-ahead (module docstring)
+    corner_tolerance_m: float = 0.0
 
     def __post_init__(self) -> None:
         for f in (

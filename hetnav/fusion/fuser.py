@@ -47,7 +47,8 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
   runs on into something behind it, does not stretch its footprint across a passage.
 * ``FusionConfig.floor_contact``: camera points the depth put on the floor behind where
   their object meets it are dropped before gridding
-  (:func:`~hetnav.fusion.measurements.behind_floor_contact`).
+  (:func:`~hetnav.fusion.measurements.behind_floor_contact`; not on in closed loop,
+  :data:`hetnav.episode.FLOOR_CONTACT` says why).
 * ``FusionConfig.drop_mapped``: a camera object in the scan plane whose returns the static
   map explains, at the camera's range within two sigmas, is the map's own obstacle (a crate
   of the hall, a mapped chair) and makes no track.

@@ -12,8 +12,8 @@ the centroid of the points inside the ROI of +-12 cm about the LiDAR plane; an o
 no points there (entirely below or above the plane) is measured by its whole cloud's centroid
 and can only ever be a camera-only track.
 
-Floor contact (``FusionConfig.floor_contact``; on in closed loop,
-``hetnav.episode.FLOOR_CONTACT``): the floor is the plane ``z = 0`` of the world
+Floor contact (``FusionConfig.floor_contact``; off in closed loop, and
+``hetnav.episode.FLOOR_CONTACT`` says why): the floor is the plane ``z = 0`` of the world
 frame and the camera's height above it is known, so the ray through an image pixel below the
 horizon meets the floor at a known horizontal range. An obstacle rests
 on the floor or floats above it; either way the lowest of its pixels in an image column is

@@ -47,12 +47,12 @@ def test_turns_corners_and_stays_near_the_path():
 
 def test_turns_at_corners_instead_of_cutting_them():
     # a left turn like the one past a wall's corner that the plain look-ahead cut by 0.17 m
-    # (corridor-3 fusion seed 2): here it cuts it by 0.13 m, with the corner tolerance 0.08 m
+    # (corridor-3 fusion seed 2); here the plain one cuts it by 0.13 m, a tolerance of 0.05 m
+    # by 0.08 m
     path = [[0, 0], [3, 0], [3.2, 0.4], [3.2, 3]]
-    _, end_plain, plain = _drive(
-        path, Pose2D(0, 0, 0.0), config=PurePursuitConfig(corner_tolerance_m=0)
-    )
-    pp, end, trace = _drive(path, Pose2D(0, 0, 0.0))
+    corner = PurePursuitConfig(corner_tolerance_m=0.05)
+    _, end_plain, plain = _drive(path, Pose2D(0, 0, 0.0))  # off by default
+    pp, end, trace = _drive(path, Pose2D(0, 0, 0.0), config=corner)
     assert pp.done(end) and pp.done(end_plain)
     cut_plain = _distance_to_path(plain, path).max()
     cut = _distance_to_path(trace, path).max()
@@ -60,8 +60,8 @@ def test_turns_at_corners_instead_of_cutting_them():
     assert cut < 0.7 * cut_plain and cut < 0.09
     # and where the path is straight the look-ahead is the plain one
     straight = [[0, 0], [2, 0], [4, 0.01]]
-    _, _, a = _drive(straight, Pose2D(0, 0.1, 0.0))
-    _, _, b = _drive(straight, Pose2D(0, 0.1, 0.0), config=PurePursuitConfig(corner_tolerance_m=0))
+    _, _, a = _drive(straight, Pose2D(0, 0.1, 0.0), config=corner)
+    _, _, b = _drive(straight, Pose2D(0, 0.1, 0.0))
     assert np.array_equal(a, b)
 
 
