@@ -123,9 +123,9 @@ SPLIT_BY_COLOUR = True
 #: a low box and a slab the depth smeared over the floor and across a door) succeed, but
 #: the smear it removes also kept the robot away from obstacles the depth puts too far: in
 #: office-4 seed 86 an overhang (0.34-0.53 m) that no belief covers is then driven into
-#: (no_path without it). Fusion, seeds 0-93 with it (and the follower's corner tolerance
-#: 0.05 m): 38/40, 35/40, 11/13 with two overhang collisions (one, hall-0 seed 83, happens
-#: without it too); without it (stop 24): 39/40 and 33/40
+#: (no_path without it). Fusion with it and the follower's corner tolerance at 0.05 m:
+#: seeds 0-39 38/40, 40-79 35/40, 13 of 80-93 11/13 with two overhang collisions (one,
+#: hall-0 seed 83, happens without it too); without either (stop 24): 39/40 and 33/40
 FLOOR_CONTACT = False
 #: a global belief is not trusted before this many filter updates
 GLOBAL_MIN_UPDATES = 10
