@@ -50,8 +50,8 @@ class PurePursuitConfig:
     min_approach_speed: float = 0.08  # [m/s]
     rotate_in_place_rad: float = 0.9
     # stop this near the believed goal [m]: well inside an episode's success radius (0.3 m),
-    # which must also absorb the localization's error (hall-0 fusion seed 43 stopped 0.2 m
-    # from the estimated goal and 0.33 m from the true one)
+    # which must also absorb the localization's error (with the floor contact on, hall-0
+    # fusion seed 43 stopped 0.2 m from the estimated goal and 0.33 m from the true one)
     goal_tolerance_m: float = 0.1
     # the look-ahead chord may pass at most this far from the path's vertices it skips [m];
     # 0 (the default): off, the plain speed-proportional look-ahead (module docstring)
