@@ -74,6 +74,15 @@ def hetnav_cache(map_cache) -> str:
 
 
 @pytest.fixture
+def ray_installed() -> bool:
+    """Whether the optional ``ray`` extra is installed, without importing it here (Ray runs
+    in child processes only: see tests/integration/test_suite.py)."""
+    import importlib.util
+
+    return importlib.util.find_spec("ray") is not None
+
+
+@pytest.fixture
 def cli_process():
     """Run ``python -m hetnav.cli ARGV...`` in a child process from the repository root:
     returns its ``subprocess.CompletedProcess`` (text, stdout and stderr captured)."""

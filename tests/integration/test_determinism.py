@@ -33,16 +33,14 @@ def _what_counts(out) -> tuple[list[dict], dict[str, dict]]:
 
 @pytest.mark.slow
 def test_the_smoke_suite_is_the_same_across_reruns_worker_counts_and_backends(
-    tmp_path, map_cache, cli_process
+    tmp_path, map_cache, cli_process, ray_installed
 ):
-    import importlib.util
-
     suite = resolve_suite("smoke")
     one = tmp_path / "one-worker"
     run = run_suite(suite, one, progress=False, cache_dir=str(map_cache), workers=1)
     assert run.ok == run.total == len(suite.episodes())
     # two worker processes on Ray (the optional `ray` extra), else on the local pool
-    backend = "ray" if importlib.util.find_spec("ray") is not None else "local"
+    backend = "ray" if ray_installed else "local"
     two = tmp_path / f"{backend}-two-workers"
     args = ["suite", "smoke", "--out", str(two), "--workers", "2", "--backend", backend]
     r = cli_process(*args, "--cache", str(map_cache), "--quiet", timeout=900)

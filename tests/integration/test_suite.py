@@ -4,7 +4,6 @@ resuming after SIGINT and SIGKILL, and retrying a failed episode."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import os
 import signal
@@ -464,19 +463,14 @@ def test_a_disk_that_fills_during_the_run_keeps_every_line_written(
     assert _lines(out) == want
 
 
-def _ray_installed() -> bool:
-    """Whether the optional ``ray`` extra is installed, without importing it here."""
-    return importlib.util.find_spec("ray") is not None
-
-
 # Ray runs in a child process, never in the test process: a process that has started and
 # shut down Ray's core worker may crash at interpreter exit (ray-project/ray#31145), which
 # would fail the whole test run after every test has passed.
 
 
 @pytest.mark.slow
-def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path, cli_process):
-    if not _ray_installed():
+def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path, cli_process, ray_installed):
+    if not ray_installed:
         pytest.skip("Ray is the optional `ray` extra")
     path, want = reference
     out = tmp_path / "ray"
@@ -486,10 +480,12 @@ def test_ray_gives_the_results_of_the_local_pool(reference, tmp_path, cli_proces
     assert _lines(out) == want
 
 
-def test_ray_absent_or_unreachable_is_a_one_line_error(reference, tmp_path, cli_process):
+def test_ray_absent_or_unreachable_is_a_one_line_error(
+    reference, tmp_path, cli_process, ray_installed
+):
     path, _ = reference
     # nothing listens on port 9; without Ray the backend itself is the error
-    args = ["--address", "127.0.0.1:9"] if _ray_installed() else []
+    args = ["--address", "127.0.0.1:9"] if ray_installed else []
     out = str(tmp_path / "r")
     r = cli_process(
         "suite", str(path), "--out", out, "--backend", "ray", "--quiet", *args, timeout=300

@@ -75,10 +75,9 @@ def test_a_box_the_depth_put_on_the_floor_keeps_its_contact_line_only():
 
 
 def test_points_above_the_floor_band_or_in_front_of_the_contact_stay():
-    depth, inst, floor, T = _box(*LOW_BOX)
+    depth, inst, _, T = _box(*LOW_BOX)
     v, u = np.nonzero(inst == 0)
     ids = np.zeros(len(v), dtype=np.int64)
-    o, _, _ = _rays(POSE)
     for scale, dropped in ((1.0, False), (0.8, False), (1.5, True)):
         # the truth, or a depth that errs nearer (which lifts the points), drops nothing; one
         # that errs farther puts the box's base under the floor behind its contact
