@@ -53,7 +53,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _forget_caught_interrupts() -> None:
+    """Undo CPython's mark that a KeyboardInterrupt went unhandled, once this module has
+    handled every one.
+
+    CPython (3.11, ``Python/pythonrun.c``) sets that mark whenever a KeyboardInterrupt leaves
+    code run from source (``exec`` of a string, and C code that runs source), even when an
+    outer ``except`` catches it later; at exit the mark makes the process kill itself with
+    SIGINT instead of returning its exit code. A Ctrl-C during the imports of ``python -m
+    hetnav.cli`` (measured: interrupts that landed inside scipy's and charset_normalizer's
+    compiled modules) thus printed "interrupted" and then exited as killed by SIGINT, not
+    with 130. Running source that succeeds clears the mark; an interrupt that escapes
+    :func:`main` sets it again.
+    """
+    exec("None")  # noqa: S102 - a constant: run only for its effect on that mark
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    finally:
+        _forget_caught_interrupts()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args_list
     try:

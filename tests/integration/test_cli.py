@@ -191,6 +191,32 @@ def test_console_script_and_debug_flag(tmp_path):
     assert r.returncode != 0 and "Traceback" in r.stderr
 
 
+_INTERRUPT_IN_SOURCE = """
+import ctypes, sys
+import hetnav.cli as cli
+def interrupted():
+    exec("raise KeyboardInterrupt")  # as a compiled extension's initialisation can
+cli.build_parser = interrupted
+rc = cli.main(["--version"])
+mark = ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value
+print(rc, mark)
+"""
+
+
+@pytest.mark.skipif(sys.version_info[:2] != (3, 11), reason="reads CPython 3.11's own variable")
+def test_a_caught_interrupt_exits_with_130_not_as_killed_by_sigint():
+    """A Ctrl-C during the imports exited ``python -m hetnav.cli`` as killed by SIGINT: a
+    KeyboardInterrupt that leaves code run from source marks the interpreter, and the mark
+    outlives the ``except`` that prints "interrupted" (CI caught it in the random-interruption
+    suite test). After :func:`main` the mark is gone; the exit code itself is not tested here
+    because whether an exit handler clears the mark depends on what was imported."""
+    r = subprocess.run(
+        [sys.executable, "-c", _INTERRUPT_IN_SOURCE], capture_output=True, text=True, check=False
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["130", "0"] and r.stderr == "hetnav: interrupted\n"
+
+
 def test_eval_placement_reruns_one_placement_and_names_its_bad_arguments(tmp_path, cli):
     """The command a failing error-versus-distance property prints."""
     from hetnav.fusion.evaluate import Placement
