@@ -40,7 +40,10 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
 * ``FusionConfig.carve_margin_m > 0``: after the correction, a cloud's points in the ROI that
   lie nearer than their beam's return by more than the margin are dropped
   (:func:`carve_free_space`): the beam crossed free space there, so a depth error that
-  smears the cloud toward the camera does not block a passage the LiDAR sees open.
+  smears the cloud toward the camera does not block a passage the LiDAR sees open. It trims
+  a cloud but never empties one: when the beams crossed every point of an object, they went
+  under or over it (a slab just above the plane that the depth put into the ROI), and the
+  cloud is kept as it came.
 * ``FusionConfig.depth_behind_lidar_m > 0``: a cloud the scan measured this frame keeps
   only the points within that much range (from the camera) behind its farthest scan point
   (:func:`trim_behind`): a depth that smears the object along its rays, or a segment that
@@ -481,7 +484,7 @@ class HeterogeneousFusion:
                         track.cloud, obj.camera_xy, lidar_pts, cfg.depth_behind_lidar_m
                     )
                 if cfg.carve_margin_m > 0 and scan is not None:
-                    track.cloud = carve_free_space(
+                    carved = carve_free_space(
                         track.cloud,
                         scan,
                         origin,
@@ -490,6 +493,12 @@ class HeterogeneousFusion:
                         cfg.roi_half_m,
                         cfg.carve_margin_m,
                     )
+                    # carving trims a cloud, it never erases the object: beams that passed
+                    # every point of it went under or over it (a slab just above the plane
+                    # whose depth put it into the ROI), which is how an obstacle out of the
+                    # scan plane looks to the LiDAR
+                    if len(carved) or not len(track.cloud):
+                        track.cloud = carved
                 track.hits += 1
                 track.misses = 0
                 updated.add(track.id)

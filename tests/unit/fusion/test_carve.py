@@ -92,3 +92,44 @@ def test_a_smear_behind_what_the_scan_measured_leaves_the_footprint():
         reach[depth] = float(t.footprint[:, 0].max())
     assert reach[0.0] > 3.5  # off: the footprint runs 1.9 m behind the box's face
     assert 2.0 <= reach[1.0] <= 3.0 + 0.05  # on: no further than 1 m behind the scan (range 1.8 m)
+
+
+def _object(cloud: np.ndarray, cam: np.ndarray) -> CameraObject:
+    m = np.abs(cloud[:, 2] - 0.3) <= 0.12
+    return CameraObject(
+        cloud=cloud,
+        roi=m,
+        z=polar_from(np.zeros(2), 0.0, cloud[:, :2].mean(axis=0)[None])[0],
+        in_plane=bool(m.any()),
+        depth_m=float(np.hypot(*(cloud[:, :2].mean(axis=0) - cam))),
+        camera_xy=cam,
+        camera_z=0.5,
+        instance=0,
+    )
+
+
+def test_carving_trims_a_cloud_but_never_erases_the_object():
+    """office-4 seed 118: a slab at 0.35-0.40 m that the depth put at 0.06-0.17 m, inside the
+    ROI, with the beams passing under it to the wall behind. Carving every point of it had
+    emptied its track's cloud, the footprint vanished, and the robot drove into it; now such
+    a cloud stays as it came, while one that the beams cross only in part is still trimmed."""
+    lidar = LidarConfig(sigma_m=0.0)
+    cam = np.array([0.2, 0.0])
+    ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams)
+    wall = np.where(np.abs(ang) < math.pi / 2, 4.0 / np.cos(ang), np.inf)
+    scan = LaserScan(wall, lidar.angle_min, lidar.angle_increment, 0.12, 12.0)
+    ys = np.arange(-0.3, 0.3 + 1e-9, 0.04)
+    slab = np.column_stack([np.full(len(ys), 1.5), ys, np.full(len(ys), 0.20)])
+    cfg = FusionConfig(carve_margin_m=0.10)
+    above = slab + [0.0, 0.0, 0.3]  # the same, 0.3 m higher: above the ROI
+    for cloud in (slab, np.concatenate([slab, above])):
+        fusion = HeterogeneousFusion(cfg, lidar, lambda r: 0.3 * r)
+        frame = fusion.update(0.0, Pose2D(0, 0, 0), scan, [_object(cloud, cam)])
+        (t,) = [t for t in frame.tracks if t.camera]  # the wall makes LiDAR tracks of its own
+        assert not t.lidar
+        # all of the slab when the beams crossed all of it; else only the part above the ROI
+        want = slab if len(cloud) == len(slab) else above
+        assert t.cloud.tolist() == want.tolist()
+        assert len(t.footprint) == len(want)
+    # the carving itself still drops them all: the rule is the track's
+    assert len(carve_free_space(slab, scan, np.zeros(2), 0.0, 0.30, 0.12, 0.10)) == 0
