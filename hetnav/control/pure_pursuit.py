@@ -16,7 +16,8 @@ path between the robot's projection and the look-ahead point lies farther than
 ``corner_tolerance_m`` from that chord: the robot then turns at the corner, slower (the
 curvature regulation) or on the spot, instead of before it. On straight stretches nothing
 changes. The floor ``lookahead_min_m`` bounds what it can do: at 0.05 m a right-angle corner
-is still cut by 0.11 m instead of 0.15 m (``tests/unit/control/test_pure_pursuit.py``).
+is still cut by 0.11 m instead of 0.15 m, and the left turn of
+``tests/unit/control/test_pure_pursuit.py`` by 0.08 m instead of 0.13 m.
 
 It is off by default: no sample of episodes has measured it on its own. In corridor-3 fusion
 seed 2 at 256x128 with the floor contact on, the plain look-ahead cut a left turn by 0.17 m
