@@ -794,6 +794,22 @@ class FusionConfig:
     # back are the depth's smear along the rays, or something behind that the
     # segmentation merged with it; 0: off
     depth_behind_lidar_m: float = 0.0
+    # after the correction, the points of a cloud the scan measured this frame that lie more
+    # than this (horizontal range from the camera) in front of its nearest scan point are
+    # moved back along their rays to that range: what the scan plane cuts of an object is at
+    # most this far behind its nearest part, so points further forward are the depth's
+    # smear toward the camera; moved, not dropped, so the object keeps its bearings; 0: off
+    depth_before_lidar_m: float = 0.0
+    # a track's new camera cloud is joined by the points of its previous cloud that now lie
+    # below the image's bottom edge, within its horizontal field of view (needs
+    # ``HeterogeneousFusion(camera=...)``): near an obstacle the camera no longer sees its low
+    # parts, which have not gone; off: a cloud is the last frame's alone
+    keep_below_view: bool = False
+    # a recovery (HeterogeneousFusion.forget_in_view) forgets what the sensors can see again
+    # and keeps what of the clouds lies outside the camera's view (needs
+    # ``HeterogeneousFusion(camera=...)``, its frustum): the base of a chair below the image
+    # at close range would not come back; off: a recovery forgets every track
+    recovery_keeps_unseen: bool = False
     # drop camera objects in the scan plane whose returns the static map explains (the camera
     # sees an obstacle the map already holds); needs a scan and a static map
     drop_mapped: bool = False
@@ -840,6 +856,7 @@ class FusionConfig:
         _nonneg("process_sigma_m_per_s", self.process_sigma_m_per_s)
         _nonneg("carve_margin_m", self.carve_margin_m)
         _nonneg("depth_behind_lidar_m", self.depth_behind_lidar_m)
+        _nonneg("depth_before_lidar_m", self.depth_before_lidar_m)
         _nonneg("static_tolerance_per_m", self.static_tolerance_per_m)
         if self.triangulate_window < 3:
             raise ValueError(f"triangulate_window: must be >= 3, got {self.triangulate_window}")

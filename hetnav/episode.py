@@ -113,6 +113,28 @@ FOOTPRINT_PADDING_M = 0.05
 #: point (:func:`hetnav.fusion.fuser.trim_behind`; the library's deepest obstacle, a table
 #: seen end on, is about 1.3 m, and the scan often sees its far legs as well) [m]
 DEPTH_BEHIND_LIDAR_M = 1.0
+#: points of a cloud the scan measured that lie more than this in front of its nearest scan
+#: point go back along their rays to that range (:func:`hetnav.fusion.fuser.clamp_before`;
+#: 0: off). Of the library's obstacles an office chair's base and seat reach furthest beyond
+#: what the plane cuts of it, its column: up to 0.35 m, so 0.40 m would be the value. Off,
+#: as measured on fusion seeds 40-79 / 80-119 (before: 34/40 and 36/40, one band collision,
+#: hall-0 seed 83): at 0.40 m 36/40 and 36/40 (willow-0 seed 63 succeeds: a seat the depth
+#: put 0.8 m in front of its column no longer closes the passage beside the chair), but
+#: willow-0 seed 95 turns from no_path into a band collision: the robot comes to 0.8 m of a
+#: chair, where the camera no longer sees its base, a recovery clears the belief, and the
+#: new one holds the seat alone [m]
+DEPTH_BEFORE_LIDAR_M = 0.0
+#: near an obstacle its low parts leave the image (the camera, 0.50 m up with a vertical
+#: half-angle of 26.6 degrees, sees the floor only from 1.0 m on and a chair's base, 0.07 m
+#: up, only from 0.86 m): ``FusionConfig.keep_below_view`` keeps what of a track's cloud has
+#: gone below the image, and ``FusionConfig.recovery_keeps_unseen`` makes a recovery forget
+#: only what the sensors can see again. Off, as measured: with both and DEPTH_BEFORE_LIDAR_M
+#: at 0.40 m, seeds 40-79 give 34/40 and 80-119 36/40 with no new band collision (seed 95
+#: ends in no_path again), no better than without all three, because the memory keeps the
+#: camera's false objects too (hall-2 seed 76: camera-only clouds of up to 2191 points near
+#: the start, where no obstacle stands, outlive two recoveries: no_path)
+KEEP_BELOW_VIEW = False
+RECOVERY_KEEPS_UNSEEN = False
 #: the trained segmentation's obstacle instances are split where their colour changes
 #: (:func:`hetnav.perception.segmentation.split_by_colour`): obstacles that touch in the
 #: image (a chair before a table, boxes before a crate) are otherwise one instance, one
@@ -336,8 +358,8 @@ class _Perception:
     def step(self, t: float, est: Pose2D, obs: dict, info: dict, timer: _Timer):
         return None
 
-    def reset(self) -> None:
-        """Forget every belief (a recovery)."""
+    def reset(self, pose: Pose2D) -> None:
+        """Forget the beliefs the sensors can renew from ``pose`` (a recovery)."""
 
     def moved(self, k: int) -> None:
         """New obstacle ``k`` was moved (a fault: :mod:`hetnav.faults`)."""
@@ -386,6 +408,9 @@ class _TrackerPerception(_Perception):
             static_tolerance_per_m=STATIC_TOLERANCE_PER_M,
             carve_margin_m=CARVE_MARGIN_M,
             depth_behind_lidar_m=DEPTH_BEHIND_LIDAR_M,
+            depth_before_lidar_m=DEPTH_BEFORE_LIDAR_M,
+            keep_below_view=KEEP_BELOW_VIEW,
+            recovery_keeps_unseen=RECOVERY_KEEPS_UNSEEN,
             drop_mapped=True,
             triangulate=True,
             floor_contact=FLOOR_CONTACT,
@@ -418,18 +443,22 @@ class _TrackerPerception(_Perception):
         self.static = StaticMapFilter(
             grid, self.fcfg.static_tolerance_m, self.fcfg.static_tolerance_per_m
         )
-        self._make_tracker = lambda: HeterogeneousFusion(
+        self._new_tracker = lambda: HeterogeneousFusion(
             self.fcfg,
             sim.lidar,
             sigma,
             self.static,
             camera_fov_rad=math.radians(sim.camera.hfov_deg),
+            camera=sim.camera,
         )
-        self.tracker = self._make_tracker()
+        self.tracker = self._new_tracker()
         self.T_base_camera = sim.camera.T_base_camera
 
-    def reset(self) -> None:
-        self.tracker = self._make_tracker()
+    def reset(self, pose: Pose2D) -> None:
+        if self.fcfg.recovery_keeps_unseen:
+            self.tracker.forget_in_view(pose)
+        else:  # a new tracker: its track ids start again at 0
+            self.tracker = self._new_tracker()
 
     def _objects(self, t: float, est: Pose2D, frame, timer: _Timer) -> list:
         from hetnav.fusion.measurements import camera_objects
@@ -532,7 +561,7 @@ class _OraclePerception(_Perception):
         self.seen: set[int] = set()
         self.stand_ins = ("perception: ground-truth footprints (oracle)",)
 
-    def reset(self) -> None:
+    def reset(self, pose: Pose2D) -> None:
         self.seen = set()
 
     def moved(self, k: int) -> None:
@@ -1001,13 +1030,15 @@ def run_episode(
                         if t - no_path_since >= cfg.no_path_patience_s:
                             if log.recoveries < cfg.recoveries:
                                 # nav2's recovery: forget the obstacle layer and look again
-                                # (a belief smeared across a passage may not come back)
+                                # (a belief smeared across a passage may not come back; with
+                                # RECOVERY_KEEPS_UNSEEN the tracker keeps what the camera
+                                # cannot look at again)
                                 n_cleared = len(stamped)
                                 with costmap.batch():
                                     for key in list(stamped):
                                         costmap.clear(key)
                                 stamped.clear()
-                                perception.reset()
+                                perception.reset(est)
                                 log.recoveries += 1
                                 no_path_since = None
                                 why = (

@@ -48,6 +48,22 @@ In closed loop (off by default, so the fusion evaluation is the paper's method a
   only the points within that much range (from the camera) behind its farthest scan point
   (:func:`trim_behind`): a depth that smears the object along its rays, or a segment that
   runs on into something behind it, does not stretch its footprint across a passage.
+* ``FusionConfig.depth_before_lidar_m > 0``: the points of a cloud the scan measured this
+  frame that lie more than that much (range from the camera) in front of its nearest scan
+  point are moved back along their rays to that range (:func:`clamp_before`): the depth's
+  smear toward the camera (a seat put in front of its chair's column) stops short of the
+  passage, and the object keeps its bearings. Not on in closed loop
+  (:data:`hetnav.episode.DEPTH_BEFORE_LIDAR_M` says why).
+* ``FusionConfig.keep_below_view`` (with ``camera=``): a track's new cloud is joined by the
+  points of its previous one that now lie below the bottom edge of the image, within its
+  horizontal field of view (:func:`below_camera_view`). The camera 0.5 m up sees the floor
+  only from 1 m on and a chair's base (0.07 m) only from 0.86 m: near an obstacle its low
+  parts leave the image, not the world. Not on in closed loop
+  (:data:`hetnav.episode.KEEP_BELOW_VIEW`).
+* ``FusionConfig.recovery_keeps_unseen`` (with ``camera=``): a recovery
+  (:meth:`HeterogeneousFusion.forget_in_view`) forgets the scan's points and whatever of the
+  clouds lies in the camera's view (:func:`in_camera_view`), which looking again renews, and
+  keeps the rest, which looking again would not bring back. Not on in closed loop.
 * ``FusionConfig.floor_contact``: camera points the depth put on the floor behind where
   their object meets it are dropped before gridding
   (:func:`~hetnav.fusion.measurements.behind_floor_contact`; not on in closed loop,
@@ -76,7 +92,7 @@ import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hetnav.config import FusionConfig, LidarConfig
+from hetnav.config import CameraConfig, FusionConfig, LidarConfig
 from hetnav.fusion.ekf import RangeBearingEKF
 from hetnav.fusion.measurements import (
     CameraObject,
@@ -88,6 +104,7 @@ from hetnav.fusion.measurements import (
     scan_points,
 )
 from hetnav.fusion.triangulation import OutlineCorrector
+from hetnav.geometry import invert_transform, pose2d_to_transform, transform_points
 from hetnav.types import LaserScan, Pose2D
 
 __all__ = [
@@ -96,6 +113,9 @@ __all__ = [
     "HeterogeneousFusion",
     "beam_bins",
     "carve_free_space",
+    "clamp_before",
+    "below_camera_view",
+    "in_camera_view",
     "complementary_correct",
     "virtual_scan",
 ]
@@ -236,6 +256,66 @@ def trim_behind(
     return c[np.hypot(*(c[:, :2] - camera_xy).T) <= far + depth_m]
 
 
+def clamp_before(
+    cloud: np.ndarray,
+    camera_xy: np.ndarray,
+    camera_z: float,
+    lidar_pts: np.ndarray,
+    depth_m: float,
+) -> np.ndarray:
+    """``cloud (N, 3)`` with every point whose horizontal range from the camera centre
+    ``(camera_xy, camera_z)`` is less than that of the nearest of ``lidar_pts (M, 2)`` minus
+    ``depth_m`` moved back along its viewing ray to that range
+    (``FusionConfig.depth_before_lidar_m``). A point's ray is kept, so its bearing and its
+    elevation angle are those the camera measured; only its range changes."""
+    c = np.asarray(cloud, dtype=np.float64)
+    if not len(c) or not len(lidar_pts):
+        return c
+    o = np.asarray(camera_xy, dtype=np.float64)
+    near = float(np.hypot(*(np.asarray(lidar_pts)[:, :2] - o).T).min()) - depth_m
+    r = np.hypot(*(c[:, :2] - o).T)
+    m = r < near
+    if near <= 0.0 or not m.any():
+        return c
+    out = c.copy()
+    s = near / np.maximum(r[m], 1e-9)
+    out[m, :2] = o + s[:, None] * (c[m, :2] - o)
+    out[m, 2] = camera_z + s * (c[m, 2] - camera_z)
+    return out
+
+
+def _optical(points: np.ndarray, T_world_camera: np.ndarray, camera: CameraConfig):
+    """``(q, tan_h, tan_v)``: ``points (N, 3)`` (world) in the optical frame (x right, y down,
+    z forward) and the tangents of the camera's horizontal and vertical half-angles (square
+    pixels: the vertical one is the horizontal one's times height / width)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    q = transform_points(invert_transform(T_world_camera), p)
+    th = math.tan(math.radians(camera.hfov_deg) / 2.0)
+    return q, th, th * camera.height / camera.width
+
+
+def in_camera_view(
+    points: np.ndarray, T_world_camera: np.ndarray, camera: CameraConfig
+) -> np.ndarray:
+    """Which of ``points (N, 3)`` (world) lie inside the camera's frustum: in front of its
+    optical centre and within its horizontal and vertical field of view. No range limit and
+    no occlusion: a point in the frustum is one the camera looks at."""
+    q, th, tv = _optical(points, T_world_camera, camera)
+    z = q[:, 2]
+    return (z > 0.0) & (np.abs(q[:, 0]) <= th * z) & (np.abs(q[:, 1]) <= tv * z)
+
+
+def below_camera_view(
+    points: np.ndarray, T_world_camera: np.ndarray, camera: CameraConfig
+) -> np.ndarray:
+    """Which of ``points (N, 3)`` (world) lie in front of the camera, within its horizontal
+    field of view and below the bottom edge of its image (``FusionConfig.keep_below_view``):
+    the low parts of an obstacle the robot has come near."""
+    q, th, tv = _optical(points, T_world_camera, camera)
+    z = q[:, 2]
+    return (z > 0.0) & (np.abs(q[:, 0]) <= th * z) & (q[:, 1] > tv * z)
+
+
 @dataclass
 class _Track:
     id: int
@@ -312,6 +392,8 @@ class HeterogeneousFusion:
     static : optional filter of scan points explained by the static map
     plane_points : fill :attr:`FusedTrack.plane_points` (the fusion evaluation reads them;
         the closed loop does not, and leaves them empty)
+    camera : the camera's configuration (its frustum), which
+        ``FusionConfig.keep_below_view`` and ``recovery_keeps_unseen`` need
     """
 
     def __init__(
@@ -323,8 +405,13 @@ class HeterogeneousFusion:
         *,
         camera_fov_rad: float = math.radians(90.0),
         plane_points: bool = False,
+        camera: CameraConfig | None = None,
     ) -> None:
         self.config = config
+        self.camera = camera
+        for name in ("keep_below_view", "recovery_keeps_unseen"):
+            if getattr(config, name) and camera is None:
+                raise ValueError(f"{name}: needs the camera (its frustum)")
         self.want_plane_points = plane_points
         self.lidar = lidar
         self.T_base_lidar = lidar.T_base_lidar
@@ -334,18 +421,7 @@ class HeterogeneousFusion:
         self.tracks: list[_Track] = []
         self._next_id = 0
         self._stamp: float | None = None
-        self.outlines = (
-            OutlineCorrector(
-                config.triangulate_window,
-                config.triangulate_max_frac,
-                config.triangulate_max_sigma_m,
-                config.triangulate_heading_sigma_rad,
-                config.miss_limit,
-                rims=config.triangulate_rims,
-            )
-            if config.triangulate
-            else None
-        )
+        self.outlines = self._new_outlines()
 
     # -- helpers ----------------------------------------------------------------------------
     def _R_lidar(self, n_points: int) -> np.ndarray:
@@ -478,10 +554,19 @@ class HeterogeneousFusion:
                 track.ekf.update(z_c, R_c, origin, pose.theta)
                 track.camera = True
                 track.camera_sigma_m = sigma_c
+                before = track.cloud
                 track.cloud = self._correct(track, obj, c_xy, z_l, origin, pose)
                 if cfg.depth_behind_lidar_m > 0 and z_l is not None:
                     track.cloud = trim_behind(
                         track.cloud, obj.camera_xy, lidar_pts, cfg.depth_behind_lidar_m
+                    )
+                if cfg.depth_before_lidar_m > 0 and z_l is not None:
+                    track.cloud = clamp_before(
+                        track.cloud,
+                        obj.camera_xy,
+                        obj.camera_z,
+                        lidar_pts,
+                        cfg.depth_before_lidar_m,
                     )
                 if cfg.carve_margin_m > 0 and scan is not None:
                     carved = carve_free_space(
@@ -499,6 +584,11 @@ class HeterogeneousFusion:
                     # scan plane looks to the LiDAR
                     if len(carved) or not len(track.cloud):
                         track.cloud = carved
+                if cfg.keep_below_view and before is not None and len(before):
+                    # what is now below the image has not gone for want of being seen
+                    low = below_camera_view(before, self._T_world_camera(pose), self.camera)
+                    if low.any():
+                        track.cloud = np.concatenate([track.cloud, before[low]])
                 track.hits += 1
                 track.misses = 0
                 updated.add(track.id)
@@ -712,6 +802,42 @@ class HeterogeneousFusion:
             s = float(np.clip(s, min(1.0, rl / rc), max(1.0, rl / rc)))
         d = (bp - bc + math.pi) % (2 * math.pi) - math.pi
         return complementary_correct(obj.cloud, o, obj.camera_z, s, d)
+
+    def _new_outlines(self) -> OutlineCorrector | None:
+        c = self.config
+        if not c.triangulate:
+            return None
+        return OutlineCorrector(
+            c.triangulate_window,
+            c.triangulate_max_frac,
+            c.triangulate_max_sigma_m,
+            c.triangulate_heading_sigma_rad,
+            c.miss_limit,
+            rims=c.triangulate_rims,
+        )
+
+    def _T_world_camera(self, pose: Pose2D) -> np.ndarray:
+        return pose2d_to_transform(pose.as_array()) @ self.camera.T_base_camera
+
+    def forget_in_view(self, pose: Pose2D) -> None:
+        """A recovery's clearing (nav2 clears the obstacle layer and looks again): forget
+        every belief the sensors can renew from ``pose``, the scan's points and whatever of the
+        clouds lies in the camera's view, and keep what of them lies outside it, which
+        looking again would not bring back (a chair's base below the image at close range).
+        Without ``recovery_keeps_unseen`` every track goes."""
+        keep = []
+        if self.config.recovery_keeps_unseen:
+            T = self._T_world_camera(pose)
+            for t in self.tracks:
+                if t.cloud is None or not len(t.cloud):
+                    continue
+                t.cloud = t.cloud[~in_camera_view(t.cloud, T, self.camera)]
+                if len(t.cloud):
+                    t.lidar_points = None
+                    t.misses = 0
+                    keep.append(t)
+        self.tracks = keep
+        self.outlines = self._new_outlines()  # motion stereo starts over, as on a new tracker
 
     def _count_misses(
         self, updated: set[int], pose: Pose2D, origin: np.ndarray, had_scan: bool, had_camera: bool

@@ -253,6 +253,39 @@ class CameraObject:
     measured: CameraObject | None = None
     anchors: np.ndarray | None = None
 
+    @classmethod
+    def from_cloud(
+        cls,
+        cloud: np.ndarray,
+        camera_xy: np.ndarray,
+        camera_z: float,
+        origin: np.ndarray,
+        heading: float,
+        *,
+        plane_z: float,
+        roi_half_m: float,
+        instance: int = 0,
+    ) -> CameraObject:
+        """An object of a world ``cloud (N, 3)`` as it stands, seen from the camera centre
+        ``(camera_xy, camera_z)`` (no gridding, no outline, no rims): its ROI within
+        ``roi_half_m`` of the scan plane at ``plane_z``, and ``z`` from the LiDAR at
+        ``origin`` with the robot's ``heading``. For clouds that come from elsewhere than
+        :func:`camera_objects` (tests, a user's own perception)."""
+        c = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
+        cam = np.asarray(camera_xy, dtype=np.float64)
+        roi = np.abs(c[:, 2] - plane_z) <= roi_half_m
+        centre = (c[roi] if roi.any() else c)[:, :2].mean(axis=0)
+        return cls(
+            cloud=c,
+            roi=roi,
+            z=polar_from(np.asarray(origin, dtype=np.float64), heading, centre[None])[0],
+            in_plane=bool(roi.any()),
+            depth_m=float(np.hypot(*(c[:, :2].mean(axis=0) - cam))),
+            camera_xy=cam.copy(),
+            camera_z=float(camera_z),
+            instance=instance,
+        )
+
     @property
     def triangulated(self) -> bool:
         """The cloud was moved onto its triangulated outline (``measured`` holds the net's)."""
