@@ -104,7 +104,12 @@ from hetnav.fusion.measurements import (
     scan_points,
 )
 from hetnav.fusion.triangulation import OutlineCorrector
-from hetnav.geometry import invert_transform, pose2d_to_transform, transform_points
+from hetnav.geometry import (
+    invert_transform,
+    pose2d_to_transform,
+    project,
+    transform_points,
+)
 from hetnav.types import LaserScan, Pose2D
 
 __all__ = [
@@ -278,42 +283,35 @@ def clamp_before(
     if near <= 0.0 or not m.any():
         return c
     out = c.copy()
-    s = near / np.maximum(r[m], 1e-9)
-    out[m, :2] = o + s[:, None] * (c[m, :2] - o)
-    out[m, 2] = camera_z + s * (c[m, 2] - camera_z)
+    out[m] = complementary_correct(c[m], o, camera_z, near / np.maximum(r[m], 1e-9), 0.0)
     return out
 
 
-def _optical(points: np.ndarray, T_world_camera: np.ndarray, camera: CameraConfig):
-    """``(q, tan_h, tan_v)``: ``points (N, 3)`` (world) in the optical frame (x right, y down,
-    z forward) and the tangents of the camera's horizontal and vertical half-angles (square
-    pixels: the vertical one is the horizontal one's times height / width)."""
+def _pixels(points: np.ndarray, T_world_camera: np.ndarray, camera: CameraConfig) -> np.ndarray:
+    """``(N, 2)`` pixel coordinates ``(u, v)`` of ``points (N, 3)`` (world) in the camera's
+    image (its rendered intrinsics; ``nan`` behind the camera)."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    q = transform_points(invert_transform(T_world_camera), p)
-    th = math.tan(math.radians(camera.hfov_deg) / 2.0)
-    return q, th, th * camera.height / camera.width
+    return project(transform_points(invert_transform(T_world_camera), p), camera.intrinsics)
 
 
 def in_camera_view(
     points: np.ndarray, T_world_camera: np.ndarray, camera: CameraConfig
 ) -> np.ndarray:
-    """Which of ``points (N, 3)`` (world) lie inside the camera's frustum: in front of its
-    optical centre and within its horizontal and vertical field of view. No range limit and
-    no occlusion: a point in the frustum is one the camera looks at."""
-    q, th, tv = _optical(points, T_world_camera, camera)
-    z = q[:, 2]
-    return (z > 0.0) & (np.abs(q[:, 0]) <= th * z) & (np.abs(q[:, 1]) <= tv * z)
+    """Which of ``points (N, 3)`` (world) the camera's image holds: in front of its optical
+    centre and projected inside the image's pixels. No range limit and no occlusion: a
+    point in the frustum is one the camera looks at."""
+    u, v = _pixels(points, T_world_camera, camera).T
+    return (u >= -0.5) & (u <= camera.width - 0.5) & (v >= -0.5) & (v <= camera.height - 0.5)
 
 
 def below_camera_view(
     points: np.ndarray, T_world_camera: np.ndarray, camera: CameraConfig
 ) -> np.ndarray:
-    """Which of ``points (N, 3)`` (world) lie in front of the camera, within its horizontal
-    field of view and below the bottom edge of its image (``FusionConfig.keep_below_view``):
-    the low parts of an obstacle the robot has come near."""
-    q, th, tv = _optical(points, T_world_camera, camera)
-    z = q[:, 2]
-    return (z > 0.0) & (np.abs(q[:, 0]) <= th * z) & (q[:, 1] > tv * z)
+    """Which of ``points (N, 3)`` (world) lie in front of the camera, within the image's
+    columns and below its bottom row (``FusionConfig.keep_below_view``): the low parts of an
+    obstacle the robot has come near."""
+    u, v = _pixels(points, T_world_camera, camera).T
+    return (u >= -0.5) & (u <= camera.width - 0.5) & (v > camera.height - 0.5)
 
 
 @dataclass

@@ -485,10 +485,15 @@ def _edge_rays(
 
 
 def complementary_correct(
-    cloud: np.ndarray, origin_xy: np.ndarray, origin_z: float, scale: float, dbearing: float
+    cloud: np.ndarray,
+    origin_xy: np.ndarray,
+    origin_z: float,
+    scale: float | np.ndarray,
+    dbearing: float,
 ) -> np.ndarray:
     """Move ``cloud (N, 3)`` along the viewing rays from the camera centre: scaled by
-    ``scale`` and turned by ``dbearing`` about it (:mod:`hetnav.fusion.fuser`'s docstring)."""
+    ``scale`` (one factor, or one per point) and turned by ``dbearing`` about it
+    (:mod:`hetnav.fusion.fuser`'s docstring)."""
     c, s = math.cos(dbearing), math.sin(dbearing)
     q = np.asarray(cloud, dtype=np.float64) - [origin_xy[0], origin_xy[1], origin_z]
     out = np.empty_like(q)
