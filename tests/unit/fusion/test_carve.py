@@ -63,7 +63,7 @@ def test_clamp_before_moves_points_back_along_their_rays_to_the_bound():
     cloud = np.array(
         [
             [1.2, 0.0, 0.45],  # 1.0 m from the camera: 0.6 m in front of the bound at 1.6 m
-            [1.4, 0.4, 0.10],  # 0.5 m off axis, range 1.3 m
+            [1.4, 0.4, 0.10],  # 0.4 m off axis, range 1.26 m
             [2.0, 0.0, 0.30],  # behind the bound: kept as it is
             [3.5, 0.1, 0.70],
         ]
