@@ -132,7 +132,10 @@ DEPTH_BEFORE_LIDAR_M = 0.0
 #: at 0.40 m, seeds 40-79 give 34/40 and 80-119 36/40 with no new band collision (seed 95
 #: ends in no_path again), no better than without all three, because the memory keeps the
 #: camera's false objects too (hall-2 seed 76: camera-only clouds of up to 2191 points near
-#: the start, where no obstacle stands, outlive two recoveries: no_path)
+#: the start, where no obstacle stands, outlive two recoveries: no_path). Kept to the tracks
+#: the LiDAR has supported (stop 29: both memories skip camera-only tracks, clamp at 0.40 m),
+#: 35/40 and 36/40 with two band collisions (hall-0 seed 83, an overhang no belief covers,
+#: as without the options; willow-0 seed 95, the chair above): no better either
 KEEP_BELOW_VIEW = False
 RECOVERY_KEEPS_UNSEEN = False
 #: the trained segmentation's obstacle instances are split where their colour changes
@@ -147,7 +150,11 @@ SPLIT_BY_COLOUR = True
 #: office-4 seed 86 an overhang (0.34-0.53 m) that no belief covers is then driven into
 #: (no_path without it). Fusion with it and the follower's corner tolerance at 0.05 m:
 #: seeds 0-39 38/40, 40-79 35/40, 13 of 80-93 11/13 with two overhang collisions (one,
-#: hall-0 seed 83, happens without it too); without either (stop 24): 39/40 and 33/40
+#: hall-0 seed 83, happens without it too); without either (stop 24): 39/40 and 33/40.
+#: Stop 29, with DEPTH_BEFORE_LIDAR_M at 0.40 m and both memories kept to LiDAR-supported
+#: tracks: 40-79 38/40 (one band collision: office-4 seed 46, a table leg the scan held
+#: for three frames), 80-119 34/40 with three band collisions (seeds 83 and 86, overhangs;
+#: 118, a slab): 72/80 with four, against 70/80 with one as shipped
 FLOOR_CONTACT = False
 #: a global belief is not trusted before this many filter updates
 GLOBAL_MIN_UPDATES = 10
