@@ -466,7 +466,8 @@ def _edge_rays(
 ) -> tuple[np.ndarray, np.ndarray]:
     """World directions ``(2, 2)`` of the horizontal rays through the outer boundary of the
     leftmost and rightmost pixel columns of one object, and ``(2,) bool``: whether each is
-    the object's own edge (not at the image border, no other obstacle's pixel beside it)."""
+    the object's own edge: not at the image border, and every other obstacle beside it lies
+    behind it (:func:`_passes_behind`), so that it cannot hide part of the object."""
     w = inst.shape[1]
     dirs = np.zeros((2, 2))
     ok = np.zeros(2, dtype=bool)
@@ -478,10 +479,29 @@ def _edge_rays(
         dirs[k] = ray / max(float(np.hypot(ray[0], ray[1])), 1e-12)
         nb = col + step
         if 0 <= nb < w and 0 <= col + 2 * step < w:
-            side = inst[rows, nb]
-            side2 = inst[rows, col + 2 * step]
-            ok[k] = not (((side >= 0) & (side != label)) | ((side2 >= 0) & (side2 != label))).any()
+            side = np.concatenate([inst[rows, nb], inst[rows, col + 2 * step]])
+            others = np.unique(side[(side >= 0) & (side != label)])
+            ok[k] = all(_passes_behind(inst, int(x), col, rows) for x in others)
     return dirs, ok
+
+
+#: rows above or below an object's end column within which an obstacle beside it must go on
+#: for the object to be in front of it (:func:`_passes_behind`)
+BEHIND_GAP_PX = 2
+
+
+def _passes_behind(inst: np.ndarray, other: int, col: int, rows: np.ndarray) -> bool:
+    """Whether obstacle ``other``, seen beside an object's end column ``col`` (its pixels
+    there in ``rows``), goes on behind the object: it also holds pixels of ``col`` itself just
+    above or just below the object's (within ``BEHIND_GAP_PX`` rows). An occluder's outline
+    ends where the object appears; the outline of what lies behind runs on around it (a
+    T-junction): a thin overhang seen against a crate has the crate above and below its end,
+    and its end is its own. An obstacle that hides the object's end stops at it."""
+    h = inst.shape[0]
+    top, bottom = int(rows.min()), int(rows.max())
+    above = inst[max(top - BEHIND_GAP_PX, 0) : top, col]
+    below = inst[bottom + 1 : min(bottom + 1 + BEHIND_GAP_PX, h), col]
+    return bool((above == other).any() or (below == other).any())
 
 
 def complementary_correct(

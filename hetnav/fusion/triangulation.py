@@ -13,7 +13,11 @@ Rays
 For each camera object the leftmost and rightmost image columns of its pixels give two
 horizontal viewing rays in the world frame, from the camera centre ``o`` with unit direction
 ``d``: the outline's left and right edges. An edge whose column touches the image border is
-not the object's edge (the image cut it) and gives no ray.
+not the object's edge (the image cut it) and gives no ray; nor does one beside another
+obstacle that may hide part of it. Another obstacle beside the edge is behind the object,
+and the edge is the object's own, when it runs on past the edge's column above or below the
+object (a T-junction: a thin overhang seen against a crate has the crate above and below
+its ends; :func:`hetnav.fusion.measurements._passes_behind`).
 
 Least squares
 -------------
@@ -60,9 +64,11 @@ is not at one height (a chair's legs and seat) disagrees and gives nothing.
 Using it
 --------
 :class:`OutlineCorrector` runs before fusion, on the camera objects of each frame. It follows
-each object from frame to frame by bearing overlap seen from the camera centre (the viewing
-rays are right even where the depth is not, so a cloud put at the wrong depth still covers the
-right bearings) and collects its edge rays and its rims. Once an edge or a rim is triangulated
+each object from frame to frame by the overlap of its bearings and of its elevations seen
+from the camera centre (the viewing rays are right even where the depth is not, so a cloud
+put at the wrong depth still covers the right angles; the elevations keep a thin overhang
+apart from the tall crates behind it, whose bearings it shares) and collects its edge rays
+and its rims. Once an edge or a rim is triangulated
 well enough it hands fusion the object with its cloud rescaled along the viewing rays about the
 camera centre (the complementary correction's move, :func:`complementary_correct`) by one factor,
 :func:`outline_scale`: the edges' triangulated ranges over the cloud's own ranges at the
@@ -384,6 +390,19 @@ def _bearing_interval(origin_xy: np.ndarray, cloud: np.ndarray, ref: float) -> t
     return float(b.min()), float(b.max())
 
 
+#: the share of the wider elevation interval that two frames' objects must share to be one
+MATCH_MIN_ELEVATION = 0.3
+
+
+def _elevation_interval(
+    origin_xy: np.ndarray, origin_z: float, cloud: np.ndarray
+) -> tuple[float, float]:
+    """Elevation interval [rad] of ``cloud`` seen from the camera centre."""
+    q = cloud[:, :2] - origin_xy
+    e = np.arctan2(cloud[:, 2] - origin_z, np.hypot(q[:, 0], q[:, 1]))
+    return float(e.min()), float(e.max())
+
+
 @dataclass
 class _Outline:
     tri: OutlineTriangulator
@@ -403,7 +422,8 @@ class OutlineCorrector:
     heading_sigma_rad : bearing noise of a ray beyond its pixel's (the pose estimate's)
     miss_limit : frames an object may go unseen before its rays are forgotten
     min_overlap : bearing overlap, as a share of the narrower interval, that makes an
-        object of this frame the same as one of the last
+        object of this frame the same as one of the last (with an elevation overlap of
+        ``MATCH_MIN_ELEVATION`` of the wider one)
     rims : triangulate the objects' horizontal rims too (:class:`RimTriangulator`)
     """
 
@@ -427,17 +447,27 @@ class OutlineCorrector:
         self.outlines: list[_Outline] = []
 
     def _match(self, obj: CameraObject, taken: set[int]) -> int | None:
+        """The outline of the last frames that ``obj`` continues: its bearings overlap by
+        ``min_overlap`` of the narrower interval, and its elevations (seen from the camera
+        centre, right along the rays whatever the depth) by ``MATCH_MIN_ELEVATION`` of the
+        wider one; the best product of the two wins. The elevations keep a thin overhang
+        apart from the tall crates behind it, whose bearings it shares."""
         o = obj.camera_xy
         ref = float(polar_from(o, 0.0, obj.cloud[:, :2].mean(axis=0)[None])[0, 1])
         lo, hi = _bearing_interval(o, obj.cloud, ref)
-        best, best_f = None, self.min_overlap
+        elo, ehi = _elevation_interval(o, obj.camera_z, obj.cloud)
+        best, best_f = None, -1.0
         for k, ol in enumerate(self.outlines):
             if k in taken:
                 continue
             tlo, thi = _bearing_interval(o, ol.cloud, ref)
-            f = (min(hi, thi) - max(lo, tlo)) / max(min(hi - lo, thi - tlo), 1e-3)
-            if f >= best_f:
-                best, best_f = k, f
+            fb = (min(hi, thi) - max(lo, tlo)) / max(min(hi - lo, thi - tlo), 1e-3)
+            tel, teh = _elevation_interval(o, obj.camera_z, ol.cloud)
+            fe = (min(ehi, teh) - max(elo, tel)) / max(ehi - elo, teh - tel, 1e-3)
+            if fb < self.min_overlap or fe < MATCH_MIN_ELEVATION:
+                continue
+            if fb * fe >= best_f:
+                best, best_f = k, fb * fe
         return best
 
     def correct(

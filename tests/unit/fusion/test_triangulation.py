@@ -2,6 +2,7 @@
 horizontal rims, which range what a forward-moving camera has straight ahead."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -143,6 +144,36 @@ def test_the_corrector_puts_a_slab_the_net_put_too_far_back_where_it_is():
     assert last.cloud[:, 2].min() > 0.44
 
 
+def test_a_thin_slab_before_a_tall_crate_keeps_its_own_outline():
+    """hall-0 seed 83: a thin overhang at the camera's height seen against a tall crate that
+    shares its bearings. Followed by bearing alone, the crate took the slab's outline from
+    frame to frame and the slab never gathered rays; the elevations keep them apart."""
+    corr = OutlineCorrector(15, 0.15, 0.30, 0.0, miss_limit=6)
+    triangulated = []
+    for k in range(8):
+        x = 0.1 * k
+        cam = np.array([0.2 + x, 0.0])
+        slab, _ = _slab_object(cam, z=(0.52, 0.60))
+        g = np.arange(-0.6, 0.6 + 1e-9, 0.05)
+        crate = np.array([[3.5, y, z] for y in g for z in np.arange(0.0, 1.2 + 1e-9, 0.05)])
+        crate_obj = replace(
+            slab,
+            cloud=crate,
+            roi=np.abs(crate[:, 2] - 0.3) <= 0.12,
+            z=polar_from(cam, 0.0, crate[:, :2].mean(axis=0)[None])[0],
+            in_plane=True,
+            instance=1,
+            edge_dirs=_rays_to(np.array([[3.5, 0.6], [3.5, -0.6]]), np.tile(cam, (2, 1))),
+        )
+        out = corr.correct([crate_obj, slab], cam, 0.0, 0.3, 0.12, 0.02)
+        triangulated.append(out[1].triangulated)
+    # each outline holds its own object's rays of every frame: the slab is ranged from its
+    # third view on (taken by the crate, its rays were mixed with the crate's and dropped)
+    assert [len(ol.tri._rays[0]) for ol in corr.outlines] == [8, 8]
+    assert triangulated == [False, False] + [True] * 6
+    assert np.abs(out[1].cloud[:, 0] - 1.5).max() < 0.05
+
+
 def _wall_scan(x_m, lidar, pose_x):
     ang = lidar.angle_min + lidar.angle_increment * np.arange(lidar.beams)
     r = np.full(lidar.beams, np.inf)
@@ -242,6 +273,38 @@ def test_camera_objects_give_the_outline_edges_and_which_to_trust():
     want_r = pose.theta - math.atan((49.5 - K.cx) / K.fx)
     assert math.atan2(d[1, 1], d[1, 0]) == pytest.approx(want_r, abs=1e-9)
     assert by[0].edge_sigma_rad == pytest.approx(1.0 / K.fx)
+
+
+def test_an_edge_against_what_lies_behind_is_the_objects_own():
+    """hall-0 seed 83: a thin overhang seen against crates that the segmentation also calls
+    obstacles. Where the crate runs on above and below the overhang's end (a T-junction),
+    the crate is behind it and the end is the overhang's; an obstacle that stops at the
+    object's end may hide it, and the end is not trusted."""
+    cam = CameraConfig(width=128, height=64)
+    pose = Pose2D(0.0, 0.0, 0.0)
+    T_wc = pose2d_to_transform(pose.as_array()) @ cam.T_base_camera
+    depth = np.full((64, 128), 2.0)
+    inst = np.full((64, 128), -1)
+    inst[10:50, 10:40] = 0  # a crate ...
+    inst[28:32, 20:50] = 1  # ... behind a strip whose left end lies on it
+    inst[20:45, 60:70] = 2  # a post that stops where the next strip appears: it may hide it
+    inst[28:32, 70:90] = 3
+    inst[28:32, 100:110] = 4  # a strip whose right end lies on the top of a box below it
+    inst[30:50, 111:120] = 5  # beside it, a box that does not reach its end column
+    inst[32:50, 95:111] = 6  # under it, a box that runs on past its end: behind
+    objs = camera_objects(
+        depth,
+        inst,
+        cam.intrinsics,
+        T_wc,
+        pose,
+        LidarConfig().T_base_lidar,
+        FusionConfig(min_neighbors=0),
+    )
+    by = {o.instance: o for o in objs}
+    assert by[1].edge_ok.tolist() == [True, True]  # the crate passes behind its left end
+    assert by[3].edge_ok.tolist() == [False, True]  # the post stops at the strip's end
+    assert by[4].edge_ok.tolist() == [True, False]  # box 5 beside its end stops there
 
 
 # -- rims ----------------------------------------------------------------------------------
