@@ -291,7 +291,7 @@ def test_an_edge_against_what_lies_behind_is_the_objects_own():
     inst[28:32, 70:90] = 3
     inst[28:32, 100:110] = 4  # a strip whose right end lies on the top of a box below it
     inst[30:50, 111:120] = 5  # beside it, a box that does not reach its end column
-    inst[32:50, 95:111] = 6  # under it, a box that runs on past its end: behind
+    inst[32:50, 95:111] = 6  # under it, a box that holds its end column: not box 5's vouch
     objs = camera_objects(
         depth,
         inst,
@@ -304,7 +304,9 @@ def test_an_edge_against_what_lies_behind_is_the_objects_own():
     by = {o.instance: o for o in objs}
     assert by[1].edge_ok.tolist() == [True, True]  # the crate passes behind its left end
     assert by[3].edge_ok.tolist() == [False, True]  # the post stops at the strip's end
-    assert by[4].edge_ok.tolist() == [True, False]  # box 5 beside its end stops there
+    # box 5 beside its right end stops there; box 6 below the end is another obstacle and
+    # does not make box 5 pass behind
+    assert by[4].edge_ok.tolist() == [True, False]
 
 
 # -- rims ----------------------------------------------------------------------------------
