@@ -38,9 +38,15 @@ __all__ = [
 ]
 
 
+_TWO_PI = 2.0 * math.pi
+
+
 def wrap_angle(theta: float | np.ndarray) -> float | np.ndarray:
     """Wrap angles to ``[-pi, pi)`` [rad]. Scalars stay Python floats."""
-    wrapped = np.mod(np.asarray(theta, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
+    if type(theta) is float or type(theta) is int:
+        # Python's float % is numpy's np.mod to the bit (fmod, then the divisor's sign)
+        return (float(theta) + math.pi) % _TWO_PI - math.pi
+    wrapped = np.mod(np.asarray(theta, dtype=np.float64) + np.pi, _TWO_PI) - np.pi
     if np.ndim(wrapped) == 0:
         return float(wrapped)
     return wrapped
@@ -64,12 +70,14 @@ class Pose2D:
     theta: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("x", "y", "theta"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value):
-                raise ValueError(f"Pose2D.{name} must be finite, got {value}")
-            object.__setattr__(self, name, value)
-        object.__setattr__(self, "theta", wrap_angle(self.theta))
+        x, y, theta = float(self.x), float(self.y), float(self.theta)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
+            for name, value in (("x", x), ("y", y), ("theta", theta)):
+                if not math.isfinite(value):
+                    raise ValueError(f"Pose2D.{name} must be finite, got {value}")
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "y", y)
+        object.__setattr__(self, "theta", wrap_angle(theta))
 
     def as_array(self) -> np.ndarray:
         """``(3,) float64`` array ``[x, y, theta]``."""
@@ -323,9 +331,9 @@ class OccupancyGrid:
         lie outside the grid; check with :meth:`in_bounds`.
         """
         p = np.asarray(xy, dtype=np.float64)
-        ix = np.floor((p[..., 0] - self.origin.x) / self.resolution)
-        iy = np.floor((p[..., 1] - self.origin.y) / self.resolution)
-        return np.stack([ix, iy], axis=-1).astype(np.int64)
+        # both axes in one pass: the same operations, element by element, as one per axis
+        o = np.array([self.origin.x, self.origin.y])
+        return np.floor((p - o) / self.resolution).astype(np.int64)
 
     def world_to_cell_float(self, xy: np.ndarray) -> np.ndarray:
         """World points ``(..., 2)`` -> continuous cell coordinates (cell centres at .5)."""
@@ -337,19 +345,12 @@ class OccupancyGrid:
     def cell_to_world(self, cells: np.ndarray) -> np.ndarray:
         """Integer cells ``(..., 2)`` as ``(ix, iy)`` -> world coordinates of their centres."""
         c = np.asarray(cells, dtype=np.float64)
-        x = self.origin.x + (c[..., 0] + 0.5) * self.resolution
-        y = self.origin.y + (c[..., 1] + 0.5) * self.resolution
-        return np.stack([x, y], axis=-1)
+        return (c + 0.5) * self.resolution + np.array([self.origin.x, self.origin.y])
 
     def in_bounds(self, cells: np.ndarray) -> np.ndarray:
         """Boolean mask ``(...)`` of cells ``(..., 2)`` that lie inside the grid."""
         c = np.asarray(cells)
-        return (
-            (c[..., 0] >= 0)
-            & (c[..., 0] < self.width)
-            & (c[..., 1] >= 0)
-            & (c[..., 1] < self.height)
-        )
+        return np.all((c >= 0) & (c < np.array(self.log_odds.shape[::-1])), axis=-1)
 
     # -- conversions -------------------------------------------------------------------
     def probabilities(self) -> np.ndarray:

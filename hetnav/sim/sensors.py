@@ -10,6 +10,7 @@ pixel's body to road / wall / obstacle.
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -29,6 +30,8 @@ _NUDGE_REACH_M = max(abs(s) for s in EYE_NUDGES_M) + EYE_PLANE_MARGIN_M
 #: threads PyBullet casts a scan's rays on (each ray on its own: the result is the same for
 #: any count); on this 2-core machine 2 takes a 360-beam scan from 0.66 to 0.46 ms
 RAY_THREADS = 2
+#: fields of a ``rayTestBatch`` result: the body hit (-1: none) and the hit fraction
+_HIT_BODY, _HIT_FRACTION = operator.itemgetter(0), operator.itemgetter(2)
 
 
 class Lidar:
@@ -54,7 +57,9 @@ class Lidar:
         tos[:, 1] += cfg.range_max_m * np.sin(ang)
         # arrays go in as they are (the same rays, and no list conversion to pay for)
         hits = self.client.call(p.rayTestBatch, froms, tos, numThreads=RAY_THREADS)
-        frac = np.fromiter((h[2] if h[0] >= 0 else np.inf for h in hits), float, count=n)
+        # hit fraction and body id of each ray (C-level getters: no Python per ray)
+        frac = np.fromiter(map(_HIT_FRACTION, hits), float, count=n)
+        frac[np.fromiter(map(_HIT_BODY, hits), np.int64, count=n) < 0] = np.inf
         ranges = frac * cfg.range_max_m
         if rng is not None:
             # draw for every beam, hit or not, so readings stay aligned with the stream

@@ -27,6 +27,15 @@ def test_wrap_angle_range_and_scalar_type():
     assert wrap_angle(math.pi) == pytest.approx(-math.pi)
 
 
+@given(st.floats(-1e6, 1e6, allow_nan=False) | st.sampled_from([math.pi, -math.pi, -0.0, 0.0]))
+def test_wrap_angle_of_a_float_is_the_array_path_to_the_bit(theta):
+    """Scalars take Python's float ``%``, arrays numpy's ``np.mod``: one result either way."""
+    a = wrap_angle(theta)
+    b = float(wrap_angle(np.array([theta]))[0])
+    assert a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+    assert wrap_angle(np.float64(theta)) == a and isinstance(wrap_angle(np.float64(theta)), float)
+
+
 @given(finite, finite, angle, finite, finite, angle)
 def test_se2_compose_inverse_roundtrip(x1, y1, t1, x2, y2, t2):
     a = np.array([x1, y1, t1])

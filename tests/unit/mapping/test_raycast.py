@@ -139,6 +139,33 @@ def test_world_to_cell_to_world_round_trip(
     assert np.abs(back - p).max() <= 0.5 * res + 1e-9
 
 
+@given(
+    ox=st.floats(-100, 100),
+    oy=st.floats(-100, 100),
+    res=st.floats(0.01, 1.0),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_cell_conversions_are_the_per_axis_formulas_to_the_bit(
+    ox: float, oy: float, res: float, seed: int
+) -> None:
+    """Both axes go through one array expression; each element is the formula of its axis
+    alone (the same operations in the same order), and ``in_bounds`` reads width before
+    height on a grid that is not square."""
+    g = OccupancyGrid(np.zeros((7, 11), dtype=np.float32), res, Pose2D(ox, oy))
+    rng = np.random.default_rng(seed)
+    xy = np.column_stack([ox, oy]) + rng.uniform(-3.0, 15.0, size=(50, 2)) * res
+    cells = g.world_to_cell(xy)
+    assert cells.dtype == np.int64 and cells.shape == (50, 2)
+    np.testing.assert_array_equal(cells[:, 0], np.floor((xy[:, 0] - ox) / res).astype(np.int64))
+    np.testing.assert_array_equal(cells[:, 1], np.floor((xy[:, 1] - oy) / res).astype(np.int64))
+    centres = g.cell_to_world(cells)
+    np.testing.assert_array_equal(centres[:, 0], ox + (cells[:, 0] + 0.5) * res)
+    np.testing.assert_array_equal(centres[:, 1], oy + (cells[:, 1] + 0.5) * res)
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < 11) & (cells[:, 1] >= 0) & (cells[:, 1] < 7)
+    np.testing.assert_array_equal(g.in_bounds(cells), inside)
+    assert g.in_bounds(cells[0]).shape == () and g.world_to_cell(xy[0]).shape == (2,)
+
+
 def test_scans_from_known_poses_reproduce_a_known_room() -> None:
     segs = room_segments(6.0, 4.0, boxes=((2.0, 1.5, 3.0, 2.5),))
     res = 0.05
