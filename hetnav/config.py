@@ -1047,7 +1047,12 @@ class EpisodeConfig:
     oracle_range_m: float = 8.0
     lost_updates: int = 10  # consecutive AMCL updates flagged lost that end the episode
     no_path_patience_s: float = 3.0  # the robot waits this long for a path before giving up
-    recoveries: int = 2  # then clears the obstacle layer and plans afresh, this many times
+    # then clears the obstacle layer and plans afresh, this many times. Measured in stop 30
+    # on the 8 fusion failures of episodes 0-119 (all no_path after 2 recoveries): 4 turns
+    # two of them into successes (willow-0 s47, s71) and one into a chair collision (s63).
+    # Backing up 0.3 m at 0.1 m/s before each fresh plan (nav2's BackUp) did worse: 6 of the
+    # 20 episodes with a recovery succeeded, against 12
+    recoveries: int = 2
     global_settle_s: float = 30.0  # amcl_global: turn in place at most this long to converge
     max_replans: int = 200
     # faults injected into the loop (hetnav.faults; a mapping of its fields is accepted too):
