@@ -332,8 +332,9 @@ class OccupancyGrid:
         """
         p = np.asarray(xy, dtype=np.float64)
         # both axes in one pass: the same operations, element by element, as one per axis
+        # (and, as ever, only the first two columns: a pose [x, y, theta] gives its cell)
         o = np.array([self.origin.x, self.origin.y])
-        return np.floor((p - o) / self.resolution).astype(np.int64)
+        return np.floor((p[..., :2] - o) / self.resolution).astype(np.int64)
 
     def world_to_cell_float(self, xy: np.ndarray) -> np.ndarray:
         """World points ``(..., 2)`` -> continuous cell coordinates (cell centres at .5)."""
@@ -345,11 +346,12 @@ class OccupancyGrid:
     def cell_to_world(self, cells: np.ndarray) -> np.ndarray:
         """Integer cells ``(..., 2)`` as ``(ix, iy)`` -> world coordinates of their centres."""
         c = np.asarray(cells, dtype=np.float64)
-        return (c + 0.5) * self.resolution + np.array([self.origin.x, self.origin.y])
+        return (c[..., :2] + 0.5) * self.resolution + np.array([self.origin.x, self.origin.y])
 
     def in_bounds(self, cells: np.ndarray) -> np.ndarray:
         """Boolean mask ``(...)`` of cells ``(..., 2)`` that lie inside the grid."""
         c = np.asarray(cells)
+        c = c[..., :2]
         return np.all((c >= 0) & (c < np.array(self.log_odds.shape[::-1])), axis=-1)
 
     # -- conversions -------------------------------------------------------------------

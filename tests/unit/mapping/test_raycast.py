@@ -164,6 +164,13 @@ def test_cell_conversions_are_the_per_axis_formulas_to_the_bit(
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < 11) & (cells[:, 1] >= 0) & (cells[:, 1] < 7)
     np.testing.assert_array_equal(g.in_bounds(cells), inside)
     assert g.in_bounds(cells[0]).shape == () and g.world_to_cell(xy[0]).shape == (2,)
+    # wider rows (a pose [x, y, theta]): the first two columns, as they always were
+    wide = np.column_stack([xy, rng.uniform(-3.0, 3.0, size=50)])
+    np.testing.assert_array_equal(g.world_to_cell(wide), cells)
+    np.testing.assert_array_equal(g.world_to_cell(wide[0]), cells[0])
+    wide_cells = np.column_stack([cells, np.full(50, -1)])
+    np.testing.assert_array_equal(g.cell_to_world(wide_cells), centres)
+    np.testing.assert_array_equal(g.in_bounds(wide_cells), inside)
 
 
 def test_scans_from_known_poses_reproduce_a_known_room() -> None:
