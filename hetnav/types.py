@@ -39,6 +39,10 @@ __all__ = [
 
 
 _TWO_PI = 2.0 * math.pi
+#: arrays up to this many numbers convert their two axes in one broadcast expression (a few
+#: microseconds less per call); longer ones axis by axis (a broadcast over rows of two is the
+#: slower loop there). Both give the same numbers to the bit.
+_SMALL = 2048
 
 
 def wrap_angle(theta: float | np.ndarray) -> float | np.ndarray:
@@ -331,10 +335,14 @@ class OccupancyGrid:
         lie outside the grid; check with :meth:`in_bounds`.
         """
         p = np.asarray(xy, dtype=np.float64)
-        # both axes in one pass: the same operations, element by element, as one per axis
-        # (and, as ever, only the first two columns: a pose [x, y, theta] gives its cell)
-        o = np.array([self.origin.x, self.origin.y])
-        return np.floor((p[..., :2] - o) / self.resolution).astype(np.int64)
+        if p.size <= _SMALL:
+            # both axes in one expression: per element, the operations of the per-axis form
+            # (and only the first two columns: a pose [x, y, theta] gives its cell)
+            o = np.array([self.origin.x, self.origin.y])
+            return np.floor((p[..., :2] - o) / self.resolution).astype(np.int64)
+        ix = np.floor((p[..., 0] - self.origin.x) / self.resolution)
+        iy = np.floor((p[..., 1] - self.origin.y) / self.resolution)
+        return np.stack([ix, iy], axis=-1).astype(np.int64)
 
     def world_to_cell_float(self, xy: np.ndarray) -> np.ndarray:
         """World points ``(..., 2)`` -> continuous cell coordinates (cell centres at .5)."""
@@ -346,13 +354,18 @@ class OccupancyGrid:
     def cell_to_world(self, cells: np.ndarray) -> np.ndarray:
         """Integer cells ``(..., 2)`` as ``(ix, iy)`` -> world coordinates of their centres."""
         c = np.asarray(cells, dtype=np.float64)
-        return (c[..., :2] + 0.5) * self.resolution + np.array([self.origin.x, self.origin.y])
+        if c.size <= _SMALL:  # as in world_to_cell
+            return (c[..., :2] + 0.5) * self.resolution + np.array([self.origin.x, self.origin.y])
+        x = self.origin.x + (c[..., 0] + 0.5) * self.resolution
+        y = self.origin.y + (c[..., 1] + 0.5) * self.resolution
+        return np.stack([x, y], axis=-1)
 
     def in_bounds(self, cells: np.ndarray) -> np.ndarray:
         """Boolean mask ``(...)`` of cells ``(..., 2)`` that lie inside the grid."""
         c = np.asarray(cells)
-        c = c[..., :2]
-        return np.all((c >= 0) & (c < np.array(self.log_odds.shape[::-1])), axis=-1)
+        x, y = c[..., 0], c[..., 1]
+        h, w = self.log_odds.shape
+        return (x >= 0) & (x < w) & (y >= 0) & (y < h)
 
     # -- conversions -------------------------------------------------------------------
     def probabilities(self) -> np.ndarray:

@@ -144,18 +144,19 @@ def test_world_to_cell_to_world_round_trip(
     oy=st.floats(-100, 100),
     res=st.floats(0.01, 1.0),
     seed=st.integers(0, 2**32 - 1),
+    n=st.sampled_from([50, 1500]),
 )
 def test_cell_conversions_are_the_per_axis_formulas_to_the_bit(
-    ox: float, oy: float, res: float, seed: int
+    ox: float, oy: float, res: float, seed: int, n: int
 ) -> None:
-    """Both axes go through one array expression; each element is the formula of its axis
-    alone (the same operations in the same order), and ``in_bounds`` reads width before
-    height on a grid that is not square."""
+    """Small arrays take both axes in one expression, long ones (1500 rows) axis by axis:
+    either way each element is the formula of its axis alone, and ``in_bounds`` reads width
+    before height on a grid that is not square."""
     g = OccupancyGrid(np.zeros((7, 11), dtype=np.float32), res, Pose2D(ox, oy))
     rng = np.random.default_rng(seed)
-    xy = np.column_stack([ox, oy]) + rng.uniform(-3.0, 15.0, size=(50, 2)) * res
+    xy = np.column_stack([ox, oy]) + rng.uniform(-3.0, 15.0, size=(n, 2)) * res
     cells = g.world_to_cell(xy)
-    assert cells.dtype == np.int64 and cells.shape == (50, 2)
+    assert cells.dtype == np.int64 and cells.shape == (n, 2)
     np.testing.assert_array_equal(cells[:, 0], np.floor((xy[:, 0] - ox) / res).astype(np.int64))
     np.testing.assert_array_equal(cells[:, 1], np.floor((xy[:, 1] - oy) / res).astype(np.int64))
     centres = g.cell_to_world(cells)
@@ -165,10 +166,10 @@ def test_cell_conversions_are_the_per_axis_formulas_to_the_bit(
     np.testing.assert_array_equal(g.in_bounds(cells), inside)
     assert g.in_bounds(cells[0]).shape == () and g.world_to_cell(xy[0]).shape == (2,)
     # wider rows (a pose [x, y, theta]): the first two columns, as they always were
-    wide = np.column_stack([xy, rng.uniform(-3.0, 3.0, size=50)])
+    wide = np.column_stack([xy, rng.uniform(-3.0, 3.0, size=n)])
     np.testing.assert_array_equal(g.world_to_cell(wide), cells)
     np.testing.assert_array_equal(g.world_to_cell(wide[0]), cells[0])
-    wide_cells = np.column_stack([cells, np.full(50, -1)])
+    wide_cells = np.column_stack([cells, np.full(n, -1)])
     np.testing.assert_array_equal(g.cell_to_world(wide_cells), centres)
     np.testing.assert_array_equal(g.in_bounds(wide_cells), inside)
 
