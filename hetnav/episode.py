@@ -1330,7 +1330,8 @@ def _on(b: _Belief, tr: _Truth) -> bool:
     p = b.points
     if len(p) < 2 and not b.camera:
         return False  # one stray return is not a detection
-    near = np.all((p >= lo - MATCH_DISTANCE_M) & (p <= hi + MATCH_DISTANCE_M), axis=1)
+    box = (p >= lo - MATCH_DISTANCE_M) & (p <= hi + MATCH_DISTANCE_M)
+    near = box[:, 0] & box[:, 1]  # both axes (no reduction over rows of two: slow)
     if near.sum() < MATCH_SHARE * len(p):
         return False
     close = tr.shape.signed_distance(p[near]) <= MATCH_DISTANCE_M

@@ -14,6 +14,7 @@ own height, its disc meets that 2D shape.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -40,6 +41,13 @@ class Shapes2D:
 
     def __len__(self) -> int:
         return int(self.kind.size)
+
+    @cached_property
+    def _rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(1, S)`` rows of ``cos(yaw)``, ``sin(yaw)`` and the box mask, which every
+        distance and ray query needs: computed once (the arrays are not to change after
+        construction)."""
+        return np.cos(self.yaw)[None, :], np.sin(self.yaw)[None, :], (self.kind == BOX)[None, :]
 
     def select(self, mask: np.ndarray) -> Shapes2D:
         return Shapes2D(*(getattr(self, f)[mask] for f in _SHAPE_FIELDS))
@@ -70,14 +78,14 @@ class Shapes2D:
         pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
         dx = pts[:, None, 0] - self.cx[None, :]
         dy = pts[:, None, 1] - self.cy[None, :]
-        c, s = np.cos(self.yaw)[None, :], np.sin(self.yaw)[None, :]
+        c, s, is_box = self._rows
         qx = np.abs(c * dx + s * dy) - self.hx[None, :]
         qy = np.abs(-s * dx + c * dy) - self.hy[None, :]
         outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
         inside = np.minimum(np.maximum(qx, qy), 0.0)
         box_d = outside + inside
         disc_d = np.hypot(dx, dy) - self.hx[None, :]
-        return np.where((self.kind == BOX)[None, :], box_d, disc_d)
+        return np.where(is_box, box_d, disc_d)
 
     def ray_distance(self, origin: np.ndarray, angles: np.ndarray) -> np.ndarray:
         """Exact distance [m] along rays from ``origin (2,)`` at ``angles (B,)`` [rad] to the
@@ -97,7 +105,7 @@ class Shapes2D:
         t_disc = np.where(cc <= 0, 0.0, -b - sq)
         t_disc = np.where((disc >= 0) & (t_disc >= 0), t_disc, np.inf)
         # boxes: slabs in the box frame
-        c, s = np.cos(self.yaw)[None, :], np.sin(self.yaw)[None, :]
+        c, s, is_box = self._rows
         lx, ly = c * px + s * py, -s * px + c * py
         ux, uy = c * dx + s * dy, -s * dx + c * dy
         # a subnormal direction component overflows to inf: a ray parallel to those sides
@@ -113,7 +121,7 @@ class Shapes2D:
         tin = np.maximum(tminx, tminy)
         tout = np.minimum(tmaxx, tmaxy)
         t_box = np.where((tin <= tout) & (tout >= 0), np.maximum(tin, 0.0), np.inf)
-        t = np.where((self.kind == BOX)[None, :], t_box, t_disc)
+        t = np.where(is_box, t_box, t_disc)
         return t.min(axis=1)
 
     def overlaps(self, other: Shapes2D, k: int, tol: float = 0.0) -> np.ndarray:
