@@ -380,7 +380,17 @@ def _net_pool():
     thread. Used only when torch runs one intra-op thread (suites, evals and the episode
     bench set that): each net then computes on its own thread, and torch releases the GIL
     inside its kernels, so the two take two cores; their outputs are those of running them
-    one after the other (each op is the same one-thread computation)."""
+    one after the other (each op is the same one-thread computation).
+
+    Measured and not shipped (2026-12-24): once segmentation is done, the depth net's
+    remaining convolutions on two intra-op threads (a forward pre-hook raising the pool
+    thread's count). The disparity is the same to the bit wherever the switch falls, and
+    one fusion episode alone at 256x128 ran 8-9 % faster (median RTF 4.00x -> 4.37x, 8
+    runs each interleaved; 4.27x -> 4.60x in a second A/B, where the base with
+    ``OMP_WAIT_POLICY=PASSIVE`` alone gave 4.47x); no change at 512x256. But two such
+    episodes in two processes at once ran 4x slower (OpenMP's spinning barriers on
+    oversubscribed cores) unless that variable is set before torch loads, which a library
+    cannot ensure: not worth it short of the 5x target."""
     global _NET_POOL
     if _NET_POOL is None:
         from concurrent.futures import ThreadPoolExecutor
