@@ -17,9 +17,17 @@ Each estimate is the nearest range of a virtual scan of those points
 cross-section, and the truth it is compared with is the exact, noise-free range of the
 nearest of those beams. A part that no beam samples (a table's near leg between two beams
 6 m away; ``gt_surface_m`` keeps the exact nearest point) is left out of all three alike:
-what a camera shows there can be neither confirmed nor corrected by the LiDAR. The fused
-cloud is also compared with the cloud the same pipeline builds from ground-truth depth (mean
-symmetric Chamfer distance).
+what a camera shows there can be neither confirmed nor corrected by the LiDAR.
+
+The fused cloud is also compared with the ground-truth cloud (mean symmetric Chamfer
+distance, :func:`chamfer_m`): the obstacle's pixels back-projected with ground-truth depth
+and gridded on the same 4 cm grid (:func:`ground_truth_cloud`), everything the camera truly
+sees of it. The radius filter is left out of that reference on purpose: it is there to
+remove an estimated depth's outliers, and on exact depth it removes real structure instead,
+a thin part seen from afar (a 4 cm table leg at 3 m is one column of cells with fewer than
+16 neighbours), so a fused cloud that kept the leg was charged its distance to the table
+top. The figure against the filtered reference (the same pipeline on ground-truth depth,
+the definition until 2026-12-24) is reported beside it, ``chamfer_vs_filtered_gt_mean_m``.
 
 The headline range figures are over the placements the scan resolves: every part of the
 obstacle's cross-section at the plane spans two beam spacings or more (:func:`parts_resolved`:
@@ -51,7 +59,7 @@ from hetnav.worldgen.groundtruth import occupancy_grid
 from hetnav.worldgen.obstacles import obstacle_primitives
 from hetnav.worldgen.spec import Obstacle, WorldSpec
 
-__all__ = ["DISTANCES_M", "add_arguments", "chamfer_m", "evaluate", "run"]
+__all__ = ["DISTANCES_M", "add_arguments", "chamfer_m", "evaluate", "ground_truth_cloud", "run"]
 
 #: the paper's Fig. 8 distances, then on to 6 m
 DISTANCES_M = (1.0, 1.5, 2.0, 2.5, 3.0, 3.2, 4.0, 4.2, 5.0, 6.0)
@@ -77,6 +85,22 @@ def chamfer_m(a: np.ndarray, b: np.ndarray) -> float:
     da, _ = cKDTree(b).query(a)
     db, _ = cKDTree(a).query(b)
     return float(0.5 * (da.mean() + db.mean()))
+
+
+def ground_truth_cloud(frame, mask: np.ndarray, grid_m: float) -> np.ndarray:
+    """``(M, 3)`` world cloud of the pixels ``mask (H, W) bool`` of camera ``frame`` at its
+    ground-truth depth, gridded at ``grid_m``
+    (:func:`~hetnav.perception.pointcloud.voxel_downsample`) and not radius-filtered: the
+    reference of the Chamfer figures (module docstring)."""
+    from hetnav.geometry import back_project, transform_points
+    from hetnav.perception.pointcloud import voxel_downsample
+
+    depth = np.asarray(frame.depth)
+    v, u = np.nonzero(np.asarray(mask) & (depth > 0) & np.isfinite(depth))
+    if not len(v):
+        return np.zeros((0, 3))
+    cam = back_project(np.stack([u, v], axis=-1), depth[v, u], frame.intrinsics)
+    return voxel_downsample(transform_points(frame.T_world_camera, cam), grid_m)
 
 
 def beam_hits(cut, origin: np.ndarray, heading: float, lidar) -> np.ndarray:
@@ -349,6 +373,7 @@ def run_placement(
         gt_objs = camera_objects(
             fr.depth, gt_inst, fr.intrinsics, fr.T_world_camera, env.pose, lidar.T_base_lidar, fcfg
         )
+        gt_cloud = ground_truth_cloud(fr, gt_inst >= 0, fcfg.grid_m)
         pose: Pose2D = env.pose
     origin = np.array([pose.x, pose.y]) + lidar.x_m * np.array([c, s])
     prims = obstacle_primitives(ob, index)
@@ -388,7 +413,8 @@ def run_placement(
     def on_body(tracks) -> bool:
         return any(float(body.signed_distance(tr.xy[None])[0]) < 0.3 for tr in tracks)
 
-    gt_cloud = gt_objs[0].cloud if gt_objs else np.zeros((0, 3))
+    gt_filtered = gt_objs[0].cloud if gt_objs else np.zeros((0, 3))
+    fused_cloud = track.cloud if track is not None else None
     n_beams = int(np.isfinite(hits).sum())
     return {
         "beams_on": n_beams,
@@ -418,12 +444,15 @@ def run_placement(
         ),
         "fused_sigma_m": track.sigma_m if track is not None else math.nan,
         "camera_only_sigma_m": ctrack.sigma_m if ctrack is not None else math.nan,
-        "chamfer_fused_m": chamfer_m(track.cloud, gt_cloud)
-        if track is not None and track.cloud is not None
+        "chamfer_fused_m": chamfer_m(fused_cloud, gt_cloud)
+        if fused_cloud is not None
         else math.nan,
         "chamfer_camera_m": chamfer_m(cam.cloud, gt_cloud) if cam is not None else math.nan,
+        "chamfer_fused_filtered_gt_m": chamfer_m(fused_cloud, gt_filtered)
+        if fused_cloud is not None
+        else math.nan,
         "frame_ms": 1e3 * float(np.mean(t_frame)),
-        "fused_cloud": track.cloud if track is not None else None,
+        "fused_cloud": fused_cloud,
         "gt_cloud": gt_cloud,
     }
 
@@ -462,6 +491,9 @@ def _summarise(samples: list[dict[str, Any]]) -> dict[str, Any]:
         ),
         "camera_to_fused_error_ratio_beyond_3m": cam_b / fus_b if fus_b > 0 else math.nan,
         "chamfer_mean_m": finite_mean(s["chamfer_fused_m"] for s in supported),
+        "chamfer_vs_filtered_gt_mean_m": finite_mean(
+            s["chamfer_fused_filtered_gt_m"] for s in supported
+        ),
         "chamfer_all_mean_m": finite_mean(s["chamfer_fused_m"] for s in samples),
         "chamfer_camera_mean_m": finite_mean(s["chamfer_camera_m"] for s in samples),
         "frame_ms_mean": finite_mean(s["frame_ms"] for s in samples),
@@ -533,6 +565,12 @@ def run(args: argparse.Namespace) -> BenchResult:
                 r["chamfer_mean_m"],
                 "m",
                 0.05,
+            ),
+            Row(
+                f"{source}:   the same against the radius-filtered ground truth",
+                r["chamfer_vs_filtered_gt_mean_m"],
+                "m",
+                note="the reference until 2026-12-24 (module docstring)",
             ),
             Row(
                 f"{source}: Chamfer fused vs ground truth, every track",
