@@ -386,8 +386,9 @@ def _net_pool():
     remaining convolutions on two intra-op threads (a forward pre-hook raising the pool
     thread's count). The disparity is the same to the bit wherever the switch falls, and
     one fusion episode alone at 256x128 ran 8-9 % faster (median RTF 4.00x -> 4.37x, 8
-    runs each interleaved; 4.27x -> 4.60x in a second A/B, where the base with
-    ``OMP_WAIT_POLICY=PASSIVE`` alone gave 4.47x); no change at 512x256. But two such
+    runs each interleaved; 4.27x -> 4.60x in a second A/B with ``OMP_WAIT_POLICY=PASSIVE``
+    set for the handoff, where the base with that variable alone gave 4.47x); no change
+    at 512x256. But two such
     episodes in two processes at once ran 4x slower (OpenMP's spinning barriers on
     oversubscribed cores) unless that variable is set before torch loads, which a library
     cannot ensure: not worth it short of the 5x target. Also measured and not shipped: the
