@@ -388,16 +388,16 @@ def _net_pool():
     one fusion episode alone at 256x128 ran 8-9 % faster (median RTF 4.00x -> 4.37x, 8
     runs each interleaved; 4.27x -> 4.60x in a second A/B with ``OMP_WAIT_POLICY=PASSIVE``
     set for the handoff, where the base with that variable alone gave 4.47x); no change
-    at 512x256. But two such
-    episodes in two processes at once ran 4x slower (OpenMP's spinning barriers on
-    oversubscribed cores) unless that variable is set before torch loads, which a library
-    cannot ensure: not worth it short of the 5x target. Also measured and not shipped: the
-    mirrored post-processing as two one-image passes (not one batch of two), the pool's
-    thread starting with the plain image and the loop's taking the mirrored one once
-    segmentation is done. Alone, the two nets took 20.4 ms a frame against 27.6 ms, but in
-    the loop segmentation with its instance post-processing takes about as long as one
-    pass, and the episode gained 4 % (median RTF 4.24x -> 4.41x, 6 runs each), with depth
-    outputs that differ from the batch of two in the last bits."""
+    at 512x256. But two such episodes in two processes at once ran 4x slower (OpenMP's
+    spinning barriers on oversubscribed cores) unless that variable is set before torch
+    loads, which a library cannot ensure: not worth it short of the 5x target.
+
+    Also measured and not shipped: the mirrored post-processing as two one-image passes
+    (not one batch of two), the pool's thread starting with the plain image and the loop's
+    taking the mirrored one once segmentation is done. Alone, the two nets took 20.4 ms a
+    frame against 27.6 ms, but in the loop segmentation with its instance post-processing
+    takes about as long as one pass, and the episode gained 4 % (median RTF 4.24x -> 4.41x,
+    6 runs each), with depth outputs that differ from the batch of two in the last bits."""
     global _NET_POOL
     if _NET_POOL is None:
         from concurrent.futures import ThreadPoolExecutor

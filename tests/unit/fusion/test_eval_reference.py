@@ -38,7 +38,11 @@ def test_a_thin_leg_far_away_stays_in_the_reference_the_radius_filter_would_drop
     depth[0, 0] = 1.0
     depth[31, 120] = 0.0
     depth[32, 120] = np.inf
-    assert len(ground_truth_cloud(fr, mask, 0.04)) <= len(ref)
+    ok = mask & (depth > 0) & np.isfinite(depth)
+    v, u = np.nonzero(ok)
+    kept = back_project(np.stack([u, v], axis=-1), depth[v, u], fr.intrinsics)
+    assert ok.sum() == mask.sum() - 2
+    assert np.array_equal(ground_truth_cloud(fr, mask, 0.04), voxel_downsample(kept, 0.04))
     assert ground_truth_cloud(fr, np.zeros_like(mask), 0.04).shape == (0, 3)
 
 
