@@ -624,6 +624,19 @@ class DepthTrainConfig:
     # assets/depth/MODEL_CARD.md)
     depth_hints: bool = False
     hint_weight: float = 1.0
+    # Stage 2, "distil": a copy of the stereo-trained net (the teacher, frozen) learns to give
+    # in one pass what the teacher gives with Monodepth's mirrored post-processing (two
+    # passes, the image and its mirror): target the teacher's blended left disparity at each
+    # scale, loss the mean |log d - log target|; batch norm keeps the teacher's statistics.
+    # No stereo pair and no depth enter it, only the left images. The weights then run once
+    # per frame (calibrated without post-processing). 0 (default): no stage 2, the weights
+    # keep the post-processing. Measured with 1500 and not shipped: as accurate, 1.5-1.8x
+    # faster, three collisions in 120 closed-loop episodes against none (MODEL_CARD.md)
+    distil_steps: int = 0
+    distil_lr: float = 1e-4
+    # ``--stage distil``: the stereo-trained weights to start from ("": the run folder's
+    # depth_stereo.pt)
+    init: str = ""
     colour_jitter: float = 0.2  # brightness/contrast/per-channel gain, the same on both views
     hflip: bool = True  # swap and mirror the pair (Godard's flip augmentation)
     bf16: bool = True  # autocast to bfloat16 where the CPU has native support (AMX/AVX-512)
@@ -638,6 +651,9 @@ class DepthTrainConfig:
         for f in ("batch_size", "threads", "checkpoint_every", "val_every"):
             if getattr(self, f) < 1:
                 raise ValueError(f"{f}: must be >= 1, got {getattr(self, f)}")
+        if self.distil_steps < 0:
+            raise ValueError(f"distil_steps: must be >= 0, got {self.distil_steps}")
+        _positive("distil_lr", self.distil_lr)
         if not 1 <= self.scales <= 4:
             raise ValueError(f"scales: must be in [1, 4], got {self.scales}")
         _positive("lr", self.lr)
@@ -1029,7 +1045,8 @@ class EpisodeConfig:
     depth: str = "trained"
     # Monodepth's mirrored post-processing in the trained depth stage, where the weights were
     # calibrated with it (the shipped ones are): off runs the net once per frame instead of
-    # on a batch of two, faster and less accurate (assets/depth/MODEL_CARD.md)
+    # on a batch of two, faster and less accurate (assets/depth/MODEL_CARD.md). Distilled
+    # weights (hetnav train depth --stage distil) are calibrated without it and run once
     depth_post_process: bool = True
     camera_width: int = 512
     camera_height: int = 256

@@ -5,8 +5,10 @@ threads (2 by default, the issues' setting): for segmentation a
 :class:`~hetnav.perception.segmentation.Segmenter` call (normalisation, network, softmax,
 arg-max, back to numpy), for depth :meth:`~hetnav.perception.depth.DepthModel.predict`
 (area-downsampling to the net's 256x128, network, upsampling of the disparity, conversion
-to metres), with the weights' post-processing (the net on the image and its mirror image,
-one batch of two) and, as ``depth_WxH_plain_ms``, without it. ``depth_net_512x256_ms``
+to metres), as the weights run it: with Monodepth's post-processing for weights calibrated
+with it, like the shipped ones (the net on the image and its mirror image, one batch of two;
+then also, as ``depth_WxH_plain_ms``, without it, to show its cost), once per image for
+weights calibrated without it (distilled ones). ``depth_net_512x256_ms``
 times the depth net alone run at the full 512x256. The obstacle-instance step (morphology
 and connected components) is timed separately. A model
 whose default weights are not installed is reported as null with a note.
@@ -134,7 +136,8 @@ def _bench_depth(args: argparse.Namespace, res: BenchResult) -> None:
                 ms,
                 "ms",
                 target,
-                note=f"{args.threads} threads, net at {w_in}x{h_in}",
+                note=f"{args.threads} threads, net at {w_in}x{h_in}, "
+                + ("post-processed: 2 images" if model.post_process else "one pass"),
             )
         )
         res.figures[f"depth_{w}x{h}_ms"] = ms

@@ -267,7 +267,12 @@ def _train_seg_run(args: argparse.Namespace) -> int:
         },
     )
     data = _ensure_data(args, SEG_DATA, "segmentation")
-    summary = train(
+    return _train_and_report(train, data, args, cfg)
+
+
+def _train_and_report(train_fn, data, args: argparse.Namespace, cfg) -> int:
+    """Run a model's ``train_fn`` with the common arguments and print its summary."""
+    summary = train_fn(
         data,
         args.out,
         cfg,
@@ -292,24 +297,36 @@ def _train_depth_args(p: argparse.ArgumentParser) -> None:
         "DepthTrainConfig ([model], lr, ...)",
         "hetnav/assets/depth/monodepth.pt",
     )
-    p.add_argument("--steps", type=_nonneg_int, help=f"default {d.steps}")
+    p.add_argument(
+        "--stage",
+        choices=("both", "stereo", "distil"),
+        default="both",
+        help="stereo: self-supervised training on the pairs; distil: the one-pass net learns "
+        "the post-processed output (from --init or the run folder's depth_stereo.pt); both "
+        "(default)",
+    )
+    p.add_argument("--steps", type=_nonneg_int, help=f"stereo steps (default {d.steps})")
+    p.add_argument(
+        "--distil-steps", type=_nonneg_int, help=f"distil steps (default {d.distil_steps})"
+    )
     p.add_argument("--batch-size", type=_pos_int, help=f"default {d.batch_size}")
     p.add_argument("--seed", type=_nonneg_int, help=f"default {d.seed}")
     p.add_argument("--threads", type=_pos_int, help=f"torch CPU threads (default {d.threads})")
+    p.add_argument(
+        "--init",
+        metavar="FILE",
+        help="--stage distil: the stereo-trained weights to distil (e.g. a depth_stereo.pt)",
+    )
 
 
 def _train_depth_run(args: argparse.Namespace) -> int:
     from hetnav.perception.train_depth import train_depth
 
     over = {"steps": args.steps, "batch_size": args.batch_size, "seed": args.seed}
-    cfg = _train_config(args, "DepthTrainConfig", {**over, "threads": args.threads})
+    over |= {"distil_steps": args.distil_steps, "threads": args.threads, "init": args.init}
+    cfg = _train_config(args, "DepthTrainConfig", over)
     data = _ensure_data(args, STEREO_DATA, "stereo")
-    summary = train_depth(
-        data, args.out, cfg, resume=args.resume, progress=not args.no_progress, export=args.export
-    )
-    for line in summary.lines():
-        print(line)
-    return 0
+    return _train_and_report(train_depth, data, args, cfg)
 
 
 #: ``hetnav data NAME``

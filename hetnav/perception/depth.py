@@ -159,8 +159,9 @@ class DepthModel:
         self._noise = None
         self.source = source
         #: Monodepth's mirrored-image post-processing in :meth:`disparity`: on where the
-        #: weights were calibrated with it (all weights from ``hetnav train depth`` since it
-        #: exists), off for older ones, whose Eq. 4 fit and error curve were measured without
+        #: weights were calibrated with it (the shipped ones, and stage 1 of ``hetnav train
+        #: depth``), off for weights calibrated without it: distilled ones (its stage 2),
+        #: which give its output in one pass, and the oldest ones
         self.post_process = bool(self.calibration.get("post_process", False))
 
     @classmethod
@@ -212,7 +213,7 @@ class DepthModel:
             d = self.model(t)[0][:, 0].numpy()
         if pp:
             n = len(d) // 2
-            d = _blend_mirrored(d[:n], d[n:, :, ::-1])
+            d = blend_mirrored(d[:n], d[n:, :, ::-1])
         return np.ascontiguousarray(d, dtype=np.float32)
 
     def to_depth(self, disp: np.ndarray, conversion: str | None = None) -> np.ndarray:
@@ -266,13 +267,19 @@ class DepthModel:
         return self._noise.sigma_m(range_m)
 
 
-def _blend_mirrored(plain: np.ndarray, mirrored: np.ndarray) -> np.ndarray:
+def blend_mirrored(plain, mirrored):
     """Monodepth's post-processing blend of ``plain`` and ``mirrored`` (the prediction of the
-    mirrored image, mirrored back), ``(N, h, w)`` each; see :meth:`DepthModel.disparity`."""
+    mirrored image, mirrored back), ``(N, h, w)`` each, numpy arrays or torch tensors (the
+    depth training's distillation stage blends its teacher's tensors with it); see
+    :meth:`DepthModel.disparity`."""
     w = plain.shape[-1]
     x = (np.arange(w, dtype=np.float32) + 0.5) / w
     left = 1.0 - np.clip(20.0 * (x - 0.05), 0.0, 1.0)  # 1 in the leftmost 5 %, 0 from 10 %
     right = left[::-1]
+    if not isinstance(plain, np.ndarray):  # a torch tensor
+        import torch
+
+        left, right = torch.from_numpy(left), torch.from_numpy(right.copy())
     mean = 0.5 * (plain + mirrored)
     return right * plain + left * mirrored + (1.0 - left - right) * mean
 
@@ -332,11 +339,14 @@ def calibrate(
     split: str = "val",
     max_pixels: int = 400_000,
     progress: bool = False,
+    post_process: bool = True,
 ) -> dict[str, Any]:
     """Fit Eq. 4 to the ground-truth depth of ``split``'s pixels within 6 m, compare it with
     the geometric conversion and measure the error curve; returns the ``calibration`` and
     ``val_error_bins`` entries of the weights file. Ground truth is used here, after
-    training, to calibrate the output, never by the training itself."""
+    training, to calibrate the output, never by the training itself. ``post_process``:
+    whether the calibrated model runs Monodepth's mirrored post-processing (recorded in the
+    calibration; :attr:`DepthModel.post_process` follows it)."""
     import cv2
 
     from hetnav.perception.evaluate_depth import DepthErrors
@@ -344,7 +354,7 @@ def calibrate(
     from hetnav.types import Label
 
     model = DepthModel(blob, source)
-    model.post_process = True
+    model.post_process = post_process
     s = load_stereo(data_dir, split, truth=True, progress=progress)
     if len(s) == 0:
         raise ModelError(f"{data_dir}: the {split} split is empty; cannot fit Eq. 4")
@@ -372,7 +382,7 @@ def calibrate(
         "fit_split": split,
         "fit_pixels": int(dv.size),
         "fit_max_depth_m": FIT_MAX_DEPTH_M,
-        "post_process": True,
+        "post_process": post_process,
     }
     model.calibration = calib
     errs = {}

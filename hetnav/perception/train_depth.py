@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import json
 import os
 import shutil
@@ -40,7 +41,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hetnav.config import DepthTrainConfig
+from hetnav.config import DepthModelConfig, DepthTrainConfig
 from hetnav.errors import UsageError
 from hetnav.perception.depth_losses import monodepth_loss
 from hetnav.perception.model_io import MEAN, STD, count_macs, count_params
@@ -58,6 +59,7 @@ from hetnav.perception.training import (
 __all__ = ["DepthTrainData", "DepthTrainSummary", "build_net", "train_depth"]
 
 _KEY = 3  # generator key of the depth training (the segmentation stages use 1 and 2)
+_DISTIL_KEY = 4  # and of its distillation stage
 VAL_PAIRS = 48
 _LOG_PARTS = ("total", "appearance", "smooth", "lr", "hint")
 
@@ -114,12 +116,17 @@ class _Batches:
     the net's normalised input and the pair in [0, 1], ``(N, 3, h, w)`` each."""
 
     def __init__(
-        self, data: DepthTrainData, cfg: DepthTrainConfig, hints: np.ndarray | None = None
+        self,
+        data: DepthTrainData,
+        cfg: DepthTrainConfig,
+        hints: np.ndarray | None = None,
+        key: int = _KEY,
     ) -> None:
         self.data = data
         self.cfg = cfg
         self.hints = hints
-        self.sampler = EpochSampler(len(data.left), cfg.batch_size, cfg.seed, _KEY)
+        self.key = key
+        self.sampler = EpochSampler(len(data.left), cfg.batch_size, cfg.seed, key)
 
     def batch(
         self, step: int
@@ -127,7 +134,7 @@ class _Batches:
         cfg = self.cfg
         b = cfg.batch_size
         idx = self.sampler.indices(step)
-        rng = gen(cfg.seed, _KEY, 1, step)
+        rng = gen(cfg.seed, self.key, 1, step)
         _, h, w, _ = self.data.left.shape
         ls = np.empty((b, h, w, 3), np.float32)
         rs = np.empty((b, h, w, 3), np.float32)
@@ -202,16 +209,40 @@ class DepthTrainSummary:
     load_avg: tuple[float, float] = (0.0, 0.0)
     bf16: bool = False
     calibration: dict[str, Any] = field(default_factory=dict)
+    distil: dict[str, Any] = field(default_factory=dict)
+    #: stage 1's weights: written by this run, or (``init``) the ones it started from
+    stereo_weights: str = ""
+    init: bool = False
 
     def lines(self) -> list[str]:
         c = self.calibration
-        out = [
+        prec = "bf16" if self.bf16 else "fp32"
+        head = (
             f"depth: {self.params / 1e6:.2f} M params, {self.macs_256x128 / 1e9:.2f} G MACs at "
-            f"256x128, {self.steps} steps in {self.time_s / 60:.1f} min "
-            f"({'bf16' if self.bf16 else 'fp32'}, load average {self.load_avg[0]:.1f} -> "
-            f"{self.load_avg[1]:.1f}), final loss {self.final_loss:.4f}, "
-            f"val loss {self.val.get('val_total', float('nan')):.4f} -> {self.weights}"
-        ]
+            "256x128, "
+        )
+        if self.init:
+            out = [
+                f"{head}stage 1 from {self.stereo_weights} ({self.steps} steps in "
+                f"{self.time_s / 60:.1f} min when it was trained, {prec}, val loss "
+                f"{self.val.get('val_total', float('nan')):.4f})"
+            ]
+        else:
+            out = [
+                f"{head}{self.steps} steps in {self.time_s / 60:.1f} min ({prec}, load average "
+                f"{self.load_avg[0]:.1f} -> {self.load_avg[1]:.1f}), final loss "
+                f"{self.final_loss:.4f}, val loss {self.val.get('val_total', float('nan')):.4f} "
+                f"-> {self.stereo_weights or self.weights}"
+            ]
+        minutes = 0.0 if self.init else self.time_s / 60
+        if self.distil:
+            d = self.distil
+            minutes += d["time_s"] / 60
+            out.append(
+                f"distilled (one pass learns the post-processed output): {d['steps']} steps in "
+                f"{d['time_s'] / 60:.1f} min, final loss {d['final_loss']:.4f}, val loss "
+                f"{d['val_loss']:.4f} (mean |log disparity ratio|) -> {self.weights}"
+            )
         if c:
             out.append(
                 f"fit (Eq. 4, val pixels within 6 m): Z = {c['b1']:.5g} / ({c['b2']:.4g} D + "
@@ -219,7 +250,7 @@ class DepthTrainSummary:
                 f"{c['d_max']:.4g}]; val abs rel: Eq. 4 {c['abs_rel_eq4']:.4f}, geometric "
                 f"{c['abs_rel_geometric']:.4f} -> default conversion {c['conversion']}"
             )
-        out.append(f"training time: {self.time_s / 60:.1f} min")
+        out.append(f"training time: {minutes:.1f} min")
         return out
 
 
@@ -309,21 +340,165 @@ def train_net(
     return model, summary, options
 
 
+def distil_targets(teacher: MonodepthNet, x: torch.Tensor) -> list[torch.Tensor]:
+    """What the distillation stage teaches: the ``teacher``'s left disparity of the net input
+    ``x`` at every scale, with Monodepth's mirrored post-processing (the teacher also sees the
+    mirrored images; :func:`~hetnav.perception.depth.blend_mirrored`), ``(N, h_s, w_s)``."""
+    from hetnav.perception.depth import blend_mirrored
+
+    n = len(x)
+    with torch.no_grad():
+        both = torch.cat([x, x.flip(3)]).contiguous(memory_format=torch.channels_last)
+        return [blend_mirrored(d[:n, 0], d[n:, 0].flip(-1)) for d in teacher(both)]
+
+
+def distil_loss(
+    student: MonodepthNet, x: torch.Tensor, targets: list[torch.Tensor]
+) -> torch.Tensor:
+    """Mean over scales of the mean ``|log d - log target|`` of the ``student``'s left
+    disparity of ``x`` (relative, like the depth errors it is judged by)."""
+    disps = student(x.contiguous(memory_format=torch.channels_last))
+    terms = [
+        (torch.log(d[:, 0]) - torch.log(t)).abs().mean()
+        for d, t in zip(disps, targets, strict=True)
+    ]
+    return torch.stack(terms).mean()
+
+
+def _distil_val(student, teacher, data: DepthTrainData) -> float:
+    """The distillation loss on the validation pairs' left images (no augmentation)."""
+    if len(data.val_left) == 0:
+        return float("nan")
+    total, n = 0.0, 0
+    with torch.inference_mode():
+        for i in range(0, len(data.val_left), 8):
+            x = normalise(_to_tensor(data.val_left[i : i + 8].astype(np.float32) / 255.0))
+            total += float(distil_loss(student, x, distil_targets(teacher, x))) * len(x)
+            n += len(x)
+    return total / n
+
+
+def distil_net(
+    teacher: MonodepthNet,
+    data: DepthTrainData,
+    cfg: DepthTrainConfig,
+    out: Path,
+    teacher_sha256: str,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+) -> tuple[MonodepthNet, dict[str, Any]]:
+    """Stage 2 (``DepthTrainConfig.distil_steps``): a copy of ``teacher`` trained to give in
+    one pass the teacher's post-processed disparity (:func:`distil_targets`), from the same
+    augmented left images as stage 1, batches keyed apart from its; ``distil_last.pt`` is its
+    resumable checkpoint. Returns the net (eval mode) and what the weights record of it."""
+    from tqdm import tqdm
+
+    teacher.eval()
+    teacher.to(memory_format=torch.channels_last)
+    for prm in teacher.parameters():
+        prm.requires_grad_(False)
+    student = build_net(cfg.model)
+    student.load_state_dict(teacher.state_dict())
+    student.eval()  # batch norm keeps the teacher's statistics; its affine terms still learn
+    for prm in student.parameters():
+        prm.requires_grad_(True)
+    student.to(memory_format=torch.channels_last)
+    opt = torch.optim.Adam(student.parameters(), lr=cfg.distil_lr)
+    options = {**_options(cfg, data), "stage": "distil", "teacher_sha256": teacher_sha256}
+    last = out / "distil_last.pt"
+    step, elapsed, log = resume_state(last, student, opt, options, resume)
+    student.eval()
+    batches = _Batches(data, cfg, key=_DISTIL_KEY)
+    bar = tqdm(
+        total=cfg.distil_steps, initial=step, desc="distil depth", unit="step", disable=not progress
+    )
+    t_start = time.perf_counter() - elapsed
+    while step < cfg.distil_steps:
+        for g in opt.param_groups:
+            g["lr"] = cfg.distil_lr * lr_factor(step, cfg.warmup_steps, cfg.distil_steps)
+        x = batches.batch(step)[0]
+        loss = distil_loss(student, x, distil_targets(teacher, x))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        log.append([step, round(loss.item(), 6)])
+        bar.update(1)
+        bar.set_postfix(loss=f"{loss.item():.4f}")
+        elapsed = time.perf_counter() - t_start
+        if step % cfg.checkpoint_every == 0 or step == cfg.distil_steps:
+            save_state(last, student, opt, step, elapsed, log, options)
+    bar.close()
+    with open(out / "distil_log.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["step", "loss"])
+        w.writerows(log)
+    student.to(memory_format=torch.contiguous_format)
+    record = {
+        "steps": cfg.distil_steps,
+        "lr": cfg.distil_lr,
+        "time_s": elapsed,
+        "final_loss": float(np.mean([r[1] for r in log[-50:]])) if log else float("nan"),
+        "val_loss": _distil_val(student, teacher, data),
+        "teacher_sha256": teacher_sha256,
+    }
+    return student, record
+
+
+#: what a distilled net's weights keep of its teacher's record (stage 1)
+_TEACHER_KEYS = (
+    "train_config",
+    "data_manifest_sha256",
+    "data_config",
+    "input_size",
+    "camera",
+    "normalisation",
+    "torch",
+    "steps",
+    "train_time_s",
+    "val_metrics",
+    "params",
+    "macs_256x128",
+    "bf16_autocast",
+)
+
+
 def train_depth(
     data_dir: str | Path,
     out_dir: str | Path,
     cfg: DepthTrainConfig | None = None,
     *,
+    stage: str = "both",
     resume: bool = False,
     progress: bool = True,
     export: str | Path | None = None,
 ) -> DepthTrainSummary:
-    """Train the depth net on the stereo data set in ``data_dir`` into ``out_dir``, fit its
-    disparity-to-depth conversion on the val split, write ``depth.pt``; ``export`` copies it
-    there too."""
-    from hetnav.perception.depth import calibrate, save_depth_model
+    """Train the depth net on the stereo data set in ``data_dir`` into ``out_dir`` and fit
+    its disparity-to-depth conversion on the val split; ``export`` copies the final weights
+    there too.
+
+    ``stage``: ``"stereo"`` is stage 1 (self-supervised on the stereo pairs), written as
+    ``depth_stereo.pt``, calibrated with Monodepth's post-processing; ``"distil"`` is stage 2
+    (:func:`distil_net`) from ``cfg.init`` or the run folder's ``depth_stereo.pt``, calibrated
+    without it; ``"both"`` runs them in turn. The final weights, ``depth.pt``, are stage 2's,
+    or stage 1's where ``cfg.distil_steps`` is 0."""
+    from hetnav.perception.depth import (
+        _REQUIRED,
+        FORMAT,
+        FORMAT_VERSION,
+        calibrate,
+        save_depth_model,
+    )
+    from hetnav.perception.model_io import load_blob, load_state
 
     cfg = cfg or DepthTrainConfig()
+    if stage not in ("both", "stereo", "distil"):
+        raise UsageError(f"--stage must be both, stereo or distil, got {stage!r}")
+    if cfg.init and stage != "distil":
+        raise UsageError(f"--init {cfg.init}: only with --stage distil")
+    if stage == "distil" and cfg.distil_steps == 0:
+        raise UsageError("--stage distil: distil_steps is 0 (the default); give --distil-steps N")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out}: --out exists and is not a folder")
@@ -331,26 +506,69 @@ def train_depth(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"{out}: cannot create the run folder: {exc.strerror}") from None
+    stereo_path = out / "depth_stereo.pt"
+    teacher_path = Path(cfg.init) if cfg.init and stage == "distil" else stereo_path
+    if stage == "distil":  # fails before the data loads
+        load_blob(teacher_path, FORMAT, FORMAT_VERSION, _REQUIRED)
     torch.set_num_threads(cfg.threads)
     data = DepthTrainData.load(data_dir, progress=progress)
     (out / "options.json").write_text(
         json.dumps(_options(cfg, data), indent=1, sort_keys=True) + "\n", encoding="utf-8"
     )
-    model, summary, options = train_net(data, cfg, out, resume=resume, progress=progress)
-    meta = {
-        **options,
-        "steps": cfg.steps,
-        "train_time_s": summary.time_s,
-        "val_metrics": summary.val,
-        "params": summary.params,
-        "macs_256x128": summary.macs_256x128,
-        "bf16_autocast": summary.bf16,
-    }
     path = out / "depth.pt"
-    blob = save_depth_model(path, model, cfg.model, meta)
-    calib = calibrate(blob, data_dir, str(path), progress=progress)
-    save_depth_model(path, model, cfg.model, {**meta, **calib})
-    summary.calibration = calib["calibration"]
+    summary: DepthTrainSummary | None = None
+    if stage in ("both", "stereo"):
+        model, summary, options = train_net(data, cfg, out, resume=resume, progress=progress)
+        meta = {
+            **options,
+            "steps": cfg.steps,
+            "train_time_s": summary.time_s,
+            "val_metrics": summary.val,
+            "params": summary.params,
+            "macs_256x128": summary.macs_256x128,
+            "bf16_autocast": summary.bf16,
+        }
+        blob = save_depth_model(stereo_path, model, cfg.model, meta)
+        calib = calibrate(blob, data_dir, str(stereo_path), progress=progress)
+        save_depth_model(stereo_path, model, cfg.model, {**meta, **calib})
+        summary.calibration = calib["calibration"]
+        summary.stereo_weights = str(stereo_path)
+        if stage == "stereo" or cfg.distil_steps == 0:
+            shutil.copyfile(stereo_path, path)
+            summary.weights = str(path)
+    if stage in ("both", "distil") and cfg.distil_steps > 0:
+        tblob = load_blob(teacher_path, FORMAT, FORMAT_VERSION, _REQUIRED)
+        if tblob.get("data_manifest_sha256") != data.manifest_sha256:
+            raise UsageError(f"{teacher_path}: trained on another data set than {data_dir}")
+        try:  # the student is the teacher's architecture, whatever this run's [model] says
+            mcfg = DepthModelConfig(**tblob["model_config"])
+        except (TypeError, ValueError) as exc:
+            raise UsageError(f"{teacher_path}: bad model_config: {exc}") from None
+        cfg = dataclasses.replace(cfg, model=mcfg)
+        teacher = load_state(build_net(mcfg), tblob["state_dict"], str(teacher_path))
+        sha = hashlib.sha256(teacher_path.read_bytes()).hexdigest()
+        student, record = distil_net(teacher, data, cfg, out, sha, resume=resume, progress=progress)
+        meta = {k: tblob[k] for k in _TEACHER_KEYS if k in tblob}
+        meta["distil"] = {**record, "teacher": teacher_path.name}
+        blob = save_depth_model(path, student, mcfg, meta)
+        calib = calibrate(blob, data_dir, str(path), progress=progress, post_process=False)
+        save_depth_model(path, student, mcfg, {**meta, **calib})
+        if summary is None:
+            summary = DepthTrainSummary(
+                params=count_params(student),
+                macs_256x128=count_macs(student, 256, 128),
+                steps=int(tblob.get("steps", 0)),
+                time_s=float(tblob.get("train_time_s", 0.0)),
+                final_loss=float("nan"),
+                val=dict(tblob.get("val_metrics") or {}),
+                bf16=bool(tblob.get("bf16_autocast", False)),
+                stereo_weights=str(teacher_path),
+                init=True,
+            )
+        summary.weights = str(path)
+        summary.calibration = calib["calibration"]
+        summary.distil = meta["distil"]
+    assert summary is not None
     if export is not None:
         dst = Path(export)
         dst.parent.mkdir(parents=True, exist_ok=True)

@@ -47,7 +47,7 @@ def test_data_stereo_writes_a_deterministic_manifest(tiny_stereo, tmp_path, cli)
 def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, cli):
     toml = tmp_path / "t.toml"
     toml.write_text(
-        "batch_size = 2\nthreads = 1\ncheckpoint_every = 1\n"
+        "batch_size = 2\nthreads = 1\ncheckpoint_every = 1\ndistil_steps = 2\n"
         "[model]\nencoder = [4, 8, 8, 8, 8]\ndecoder = [8, 8, 8, 4, 4]\n"
     )
     out = tmp_path / "run"
@@ -64,10 +64,30 @@ def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, cli)
     assert meta["camera"]["focal_px_input"] == pytest.approx(128)
     assert meta["train_config"]["steps"] == 2 and len(meta["data_manifest_sha256"]) == 64
     assert set(meta["calibration"]) >= {"b1", "b2", "b3", "b4", "d_min", "d_max", "conversion"}
+    # stage 2 distilled the one-pass net: calibrated without post-processing; stage 1's
+    # weights, calibrated with it, stay beside it
+    assert "distilled" in text and meta["distil"]["steps"] == 2
+    assert meta["calibration"]["post_process"] is False
+    assert not DepthModel.load(export).post_process
+    assert DepthModel.load(out / "depth_stereo.pt").post_process
     rc, _, err = cli(*argv)
     assert rc == 2 and "checkpoint is already there" in err
     rc, _, _ = cli(*argv, "--resume")
     assert rc == 0
+    # stage 2 alone, from given weights, into another run folder
+    again = tmp_path / "again"
+    argv2 = [*argv[:4], "--out", str(again), "--config", str(toml), "--no-progress"]
+    rc, text, _ = cli(*argv2, "--stage", "distil", "--init", str(out / "depth_stereo.pt"))
+    assert rc == 0 and "distilled" in text
+    assert DepthModel.load(again / "depth.pt").checkpoint_meta["distil"]["teacher"] == (
+        "depth_stereo.pt"
+    )
+    rc, _, err = cli(*argv2, "--stage", "distil", "--init", str(tmp_path / "nope.pt"))
+    assert rc == 2 and "nope.pt: model weights not found" in err and err.count("\n") == 1
+    rc, _, err = cli(*argv2, "--init", str(out / "depth_stereo.pt"))
+    assert rc == 2 and "only with --stage distil" in err and err.count("\n") == 1
+    rc, _, err = cli(*argv2, "--stage", "distil", "--distil-steps", "0")
+    assert rc == 2 and "give --distil-steps N" in err and err.count("\n") == 1
 
     js = tmp_path / "e.json"
     rc, text, _ = cli(

@@ -82,21 +82,24 @@ def test_same_seed_same_log_with_the_trained_nets(cache, models, monkeypatch):
 
 
 def test_the_episode_chooses_the_depth_post_processing(cache, models):
-    """``depth_post_process``: the shipped weights' mirrored post-processing by default, off
-    when the episode says so (and never on for weights calibrated without it)."""
+    """``depth_post_process``: the weights' mirrored post-processing where they were
+    calibrated with it (the shipped ones are), off when the episode says so, and never on for
+    weights calibrated without it (distilled ones, which give its output in one pass)."""
     depth = models["depth"]
     seen = []
 
     class Spy:
-        post_process = depth.post_process
         sigma_m = depth.sigma_m
+
+        def __init__(self, post_process: bool) -> None:
+            self.post_process = post_process
 
         def predict(self, rgb, **kw):
             seen.append(kw.get("post_process"))
             return depth.predict(rgb, **kw)
 
     assert depth.post_process  # the shipped weights are calibrated with it
-    for choice in (True, False):
+    for calibrated_with, choice in ((True, True), (True, False), (False, True)):
         cfg = EpisodeConfig(
             sensors="fusion",
             camera_width=256,
@@ -106,10 +109,9 @@ def test_the_episode_chooses_the_depth_post_processing(cache, models):
             depth_post_process=choice,
         )
         seen.clear()
-        run_episode(
-            _world("corridor-7"), cfg, 3, cache_dir=cache, models={**models, "depth": Spy()}
-        )
-        assert seen and set(seen) == {choice}
+        spy = Spy(calibrated_with)
+        run_episode(_world("corridor-7"), cfg, 3, cache_dir=cache, models={**models, "depth": spy})
+        assert seen and set(seen) == {calibrated_with and choice}
 
 
 @pytest.mark.parametrize("name", CANONICAL)

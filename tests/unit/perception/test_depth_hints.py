@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from hetnav.config import DepthModelConfig, DepthTrainConfig
-from hetnav.perception.depth import DepthModel, _blend_mirrored, save_depth_model
+from hetnav.perception.depth import DepthModel, blend_mirrored, save_depth_model
 from hetnav.perception.depth_hints import sgbm_disparity, stereo_hints
 from hetnav.perception.depth_losses import hint_masks, monodepth_loss, warp_horizontal
 from hetnav.perception.nets import MonodepthNet
@@ -140,7 +140,7 @@ def test_batches_mirror_and_swap_the_hints_with_the_pair():
 
 def test_mirrored_post_processing_blends_the_two_predictions(tmp_path):
     plain, mirrored = np.zeros((1, 2, 40), np.float32), np.ones((1, 2, 40), np.float32)
-    b = _blend_mirrored(plain, mirrored)[0, 0]
+    b = blend_mirrored(plain, mirrored)[0, 0]
     assert b[0] == 1.0 and b[-1] == 0.0  # left edge: mirrored only; right edge: plain only
     assert np.allclose(b[5:35], 0.5)
     torch.manual_seed(0)
@@ -159,11 +159,11 @@ def test_mirrored_post_processing_blends_the_two_predictions(tmp_path):
     assert not m.post_process  # weights calibrated without it keep their behaviour
     assert np.array_equal(m.disparity(rgb), raw)
     m.post_process = True  # what calibrate() records for new weights
-    assert np.allclose(m.disparity(rgb), _blend_mirrored(raw, mir), atol=1e-6)
+    assert np.allclose(m.disparity(rgb), blend_mirrored(raw, mir), atol=1e-6)
     # predict: the weights' choice by default, plain when asked (an episode's choice)
     one = rgb[0]
     assert np.allclose(m.predict(one, post_process=False), m.to_depth(raw[0]), atol=1e-5)
-    assert np.allclose(m.predict(one), m.to_depth(_blend_mirrored(raw, mir)[0]), atol=1e-5)
+    assert np.allclose(m.predict(one), m.to_depth(blend_mirrored(raw, mir)[0]), atol=1e-5)
 
 
 def test_the_full_resolution_loss_changes_only_the_coarse_scales():
