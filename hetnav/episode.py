@@ -46,7 +46,9 @@ than :data:`LOCALIZATION_FAULT_M` at the time, or by more than the room the path
 left, or lost), ``planning`` (no path, or the path in force ran through the true geometry
 that was hit),
 ``control`` (the path was clear and the estimate good, but the body touched geometry while
-following it), ``timeout``.
+following it), ``timeout``. A ``no_path`` is also judged against the ground truth: its log's
+``ground_truth_route_m`` is the route the true geometry still left from where the robot
+stood (nan where none), and its ``cause_detail`` says which.
 
 ``EpisodeConfig.faults`` injects faults into the loop (:mod:`hetnav.faults`: missing camera
 frames, NaN or dropped LiDAR beams, odometry slip, a kidnapping, empty segmentation, an
@@ -214,6 +216,9 @@ class EpisodeLog:
     perception_gap_m: float = math.nan
     perception_overestimate_m: float = math.nan
     obstacle_error_m: float = math.nan
+    # a no_path end: the shortest route the true geometry leaves from the true pose to the
+    # goal at the planner's clearance [m]; nan where it leaves none (or the run had a path)
+    ground_truth_route_m: float = math.nan
     detected: int = 0
     new_obstacles: int = 0
     settings: dict[str, Any] = field(default_factory=dict)
@@ -910,6 +915,7 @@ def run_episode(
     if path is None:
         log.outcome, log.cause = "no_path", "planning"
         log.cause_detail = f"no initial plan on the map: {plan_error}"
+        _judge_no_path(log, spec, new, spec.start, rc.radius_m + FOOTPRINT_PADDING_M, body, "map")
         log.obstacles = [tr.to_dict() for tr in truths]
         log.timings_ms = timer.table()
         log.wall_s = time.perf_counter() - wall0
@@ -1176,6 +1182,11 @@ def run_episode(
     log.cause_detail = detail
     log.success = log.outcome == "success"
     log.collision = log.outcome == "collision"
+    if log.outcome == "no_path":
+        now = env.obstacles[len(spec.obstacles) :]  # where they are (a fault may move one)
+        _judge_no_path(
+            log, spec, now, env.pose, rc.radius_m + FOOTPRINT_PADDING_M, body, "map or the beliefs"
+        )
     figures = episode_figures(
         traj,
         success=log.success,
@@ -1387,6 +1398,28 @@ def _stuck_cause(pose: Pose2D, est: Pose2D, detail: str) -> tuple[str, str]:
     if e > LOCALIZATION_FAULT_M:
         return "localization", f"{detail}; the estimate was {e:.2f} m off"
     return "planning", detail
+
+
+def _judge_no_path(log, spec, obstacles, pose: Pose2D, radius_m: float, body, what: str) -> None:
+    """A run that found no way on, against the ground truth: whether the true geometry (walls,
+    the world's obstacles, the new ones where they stand) leaves a route for the robot's
+    footprint at the planner's clearance ``radius_m`` from the true ``pose`` (or the nearest
+    free cell within :data:`ESCAPE_M`) to the goal. Sets ``log.ground_truth_route_m`` and
+    says it in ``log.cause_detail``: a route means ``what`` (the initial map, or the map and
+    the beliefs of the obstacles in the loop) closed a way the world leaves open, none that
+    the world itself is closed (with oracle perception too, a map's walls a little thicker
+    than the true ones can close a gap the world leaves just wide enough)."""
+    from hetnav.worldgen.placement import ground_truth_path
+
+    gt = ground_truth_path(spec, tuple(obstacles), radius_m, body, start=pose, escape_m=ESCAPE_M)
+    if gt is None:
+        log.cause_detail += "; the ground truth leaves no route either"
+        return
+    log.ground_truth_route_m = gt.length_m
+    log.cause_detail += (
+        f"; the ground truth leaves a {gt.length_m:.1f} m route from the true pose: the "
+        f"{what} closed it"
+    )
 
 
 def _fresh_plan(roadmap, costmap, est: Pose2D, goal_xy: np.ndarray):

@@ -18,11 +18,15 @@ Figures per configuration ``C``:
   plane), the share that collided with such an obstacle or did not succeed;
 * ``obstacle_error_m_C``: the mean localization error of the new obstacles (what the stack
   believed the distance to them was against the truth, :mod:`hetnav.metrics`), over the
-  obstacles both ``camera`` and ``fusion`` localized, so the two are comparable.
+  obstacles both ``camera`` and ``fusion`` localized, so the two are comparable;
+* ``no_path_open_C``: the ``no_path`` episodes whose true geometry still left the robot a
+  route from where it stood (``EpisodeLog.ground_truth_route_m``): the stack's map or beliefs
+  closed a way the world leaves open.
 
 Below the figures, the table written to ``episodes.md`` has one row per episode: its world,
 seed and new obstacles (``*`` marks one in the robot's band that the LiDAR plane misses), and
-per configuration the outcome with its cause and, for a collision, what was hit.
+per configuration the outcome with its cause and, for a collision, what was hit (for a
+``no_path`` whose world left a route, "route open").
 """
 
 from __future__ import annotations
@@ -198,6 +202,9 @@ def summarise(results: list[dict[str, Any]], configs: tuple[str, ...]) -> BenchR
         fig[f"barn_mean_{c}"] = float(np.mean([r["barn_score"] for r in rs])) if n else math.nan
         fig[f"outcomes_{c}"] = json.dumps(outcomes, sort_keys=True)
         fig[f"causes_{c}"] = json.dumps(causes, sort_keys=True)
+        no_path = [r for r in rs if r["outcome"] == "no_path"]
+        open_ = sum(_route_open(r) for r in no_path)
+        fig[f"no_path_open_{c}"] = open_
         det = [o for r in rs for o in r["obstacles"] if o["in_band"]]
         fig[f"detection_rate_{c}"] = sum(o["detected"] for o in det) / len(det) if det else math.nan
         if c in located and both:
@@ -239,11 +246,27 @@ def summarise(results: list[dict[str, Any]], configs: tuple[str, ...]) -> BenchR
                     note=f"mean over the {len(both)} obstacles camera and fusion both localized",
                 )
             )
+        res.rows.append(
+            Row(
+                f"no path, the world open {c}",
+                open_,
+                "episodes",
+                note=f"of {len(no_path)} no_path episodes, the true geometry left a route from "
+                "where the robot stood: its map or beliefs closed it",
+            )
+        )
         res.rows.append(Row(f"SPL {c}", fig[f"spl_mean_{c}"], "mean"))
     fig["obstacles_compared"] = len(both)
     res.figures = fig
     res.sections.append(episode_table(results, configs, plane))
     return res
+
+
+def _route_open(r: dict[str, Any]) -> bool:
+    """Whether a result's true geometry left a route where it ended in ``no_path`` (logs
+    from before ``ground_truth_route_m`` existed: no)."""
+    v = r.get("ground_truth_route_m")
+    return r["outcome"] == "no_path" and v is not None and math.isfinite(v)
 
 
 def _cell(r: dict[str, Any] | None) -> str:
@@ -253,6 +276,8 @@ def _cell(r: dict[str, Any] | None) -> str:
     if r["success"]:
         return "success"
     text = r["outcome"] + (f" ({r['cause']})" if r["cause"] else "")
+    if _route_open(r):
+        text += ", route open"
     if r["collision"]:
         hit = _hit_obstacle(r)
         who = r.get("collided_with")

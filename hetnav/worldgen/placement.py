@@ -72,14 +72,41 @@ def ground_truth_path(
     robot_radius_m: float,
     body_band: tuple[float, float],
     start: Pose2D | None = None,
+    escape_m: float = 0.0,
 ) -> GroundTruthPath | None:
     """The shortest path for the robot's footprint from ``start`` (default the world's) to
-    the goal, with ``extra`` obstacles added (``None`` when they are disconnected)."""
+    the goal, with ``extra`` obstacles added (``None`` when they are disconnected).
+    ``escape_m``: where ``start``'s own cell is not free (a robot standing nearer to the
+    geometry than ``robot_radius_m``), start from the nearest free cell within this distance
+    instead (the path then leaves that step out)."""
     grid = _grid(spec)
     prims = world_primitives(spec.walls, spec.obstacles + tuple(extra))
     occ = band_grid(prims, spec, PLACEMENT_RESOLUTION_M, body_band)
     free = traversable(occ, PLACEMENT_RESOLUTION_M, robot_radius_m)
-    return shortest_path(free, grid, start or spec.start, spec.goal)
+    start = start or spec.start
+    if escape_m > 0:
+        start = _nearest_free(free, grid, start, escape_m)
+    return shortest_path(free, grid, start, spec.goal)
+
+
+def _nearest_free(free: np.ndarray, grid: OccupancyGrid, p: Pose2D, within_m: float) -> Pose2D:
+    """``p``, or the centre of the free cell nearest to it within ``within_m`` where its own
+    cell is not free (``p`` again where none is that close, or it lies off the grid)."""
+    c = grid.world_to_cell([p.x, p.y])
+    if not grid.in_bounds(c) or free[c[1], c[0]]:
+        return p
+    r = int(math.ceil(within_m / grid.resolution))
+    h, w = free.shape
+    y0, y1, x0, x1 = max(c[1] - r, 0), min(c[1] + r + 1, h), max(c[0] - r, 0), min(c[0] + r + 1, w)
+    iy, ix = np.nonzero(free[y0:y1, x0:x1])
+    if not len(ix):
+        return p
+    d2 = (ix + x0 - c[0]) ** 2 + (iy + y0 - c[1]) ** 2
+    k = int(np.argmin(d2))
+    if d2[k] * grid.resolution**2 > within_m**2:
+        return p
+    xy = grid.cell_to_world(np.array([ix[k] + x0, iy[k] + y0]))
+    return Pose2D(float(xy[0]), float(xy[1]), p.theta)
 
 
 def _point_at(path: np.ndarray, cum: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:

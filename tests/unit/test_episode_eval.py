@@ -56,6 +56,19 @@ def test_the_figures_and_one_table_row_per_episode():
     assert "collision (perception_miss), hit new low #3 | success |" in row0
     row1 = next(ln for ln in lines if ln.startswith("| corridor-1 | 1 |"))
     assert row1.endswith("collision (control), hit a wall | no_path (planning) |")
+    assert f["no_path_open_fusion"] == 0  # a result without ground_truth_route_m
+
+
+def test_a_no_path_the_world_leaves_open_is_told_apart():
+    closed = {**_r("fusion", 0, "no_path", "planning"), "ground_truth_route_m": float("nan")}
+    open_ = {**_r("fusion", 1, "no_path", "planning"), "ground_truth_route_m": 12.5}
+    res = summarise([closed, open_], ("fusion",))
+    assert res.figures["no_path_open_fusion"] == 1
+    lines = res.sections[0].splitlines()
+    assert next(ln for ln in lines if "| 0 |" in ln).endswith("| no_path (planning) |")
+    assert next(ln for ln in lines if "| 1 |" in ln).endswith("no_path (planning), route open |")
+    row = next(r for r in res.rows if r.name.startswith("no path, the world open"))
+    assert row.value == 1 and "of 2 no_path episodes" in row.note
 
 
 def test_the_table_reaches_the_written_file(tmp_path):

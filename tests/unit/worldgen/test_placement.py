@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,23 @@ def test_placed_obstacles_are_in_the_way_and_passable(corridor, kind):
     gt = ground_truth_path(spec, pl.obstacles, 0.25 + 0.25, (0.0, 0.6))
     assert gt is not None
     assert sorted(pl.arc_m) == list(pl.arc_m)
+
+
+def test_a_start_too_near_the_geometry_escapes_to_the_nearest_free_cell(corridor):
+    spec, path = corridor
+    # a box 0.1 m ahead of the start, off the path's side: the start's own cell is within
+    # the footprint's radius of it, a cell 0.3 m back is not
+    s = spec.start
+    box = Obstacle("box", s.x + 0.45 * math.cos(s.theta), s.y + 0.45 * math.sin(s.theta))
+    box = Obstacle("box", box.x, box.y, 0.0, 0.5, 0.5, 1.0)
+    assert ground_truth_path(spec, (box,), 0.25, (0.0, 0.6)) is None
+    gt = ground_truth_path(spec, (box,), 0.25, (0.0, 0.6), escape_m=0.5)
+    assert gt is not None and gt.length_m > 0
+    # and nothing changes for a start that is free, or with nowhere free that close
+    free = ground_truth_path(spec, (), 0.25, (0.0, 0.6), escape_m=0.5)
+    plain = ground_truth_path(spec, (), 0.25, (0.0, 0.6))
+    assert free is not None and plain is not None and free.length_m == plain.length_m
+    assert ground_truth_path(spec, (box,), 0.25, (0.0, 0.6), escape_m=0.05) is None
 
 
 def test_placement_is_deterministic_by_rng(corridor):
