@@ -97,6 +97,10 @@ MATCH_SHARE = 0.5
 LOCALIZATION_SAMPLE_RANGE_M = 6.0
 #: a replan from inside an inflated footprint starts from the nearest free cell this close [m]
 ESCAPE_M = 0.5
+#: a no_path's route in the ground truth: the room it has to spare is measured in these steps,
+#: up to ROUTE_SPARE_MAX_M, on each side [m]
+ROUTE_SPARE_STEP_M = 0.05
+ROUTE_SPARE_MAX_M = 0.25
 #: scan points this close to the map are the map's, under AMCL's pose error [m]
 STATIC_TOLERANCE_M = 0.15
 #: ... plus this much per metre of range: AMCL's heading errs by up to about 0.03 rad (95th
@@ -219,6 +223,9 @@ class EpisodeLog:
     # a no_path end: the shortest route the true geometry leaves from the true pose to the
     # goal at the planner's clearance [m]; nan where it leaves none (or the run had a path)
     ground_truth_route_m: float = math.nan
+    # and how much wider than the planner's clearance that route stays, on each side, in
+    # steps of ROUTE_SPARE_STEP_M (0: just wide enough; nan without a route)
+    ground_truth_route_spare_m: float = math.nan
     detected: int = 0
     new_obstacles: int = 0
     settings: dict[str, Any] = field(default_factory=dict)
@@ -1404,21 +1411,34 @@ def _judge_no_path(log, spec, obstacles, pose: Pose2D, radius_m: float, body, wh
     """A run that found no way on, against the ground truth: whether the true geometry (walls,
     the world's obstacles, the new ones where they stand) leaves a route for the robot's
     footprint at the planner's clearance ``radius_m`` from the true ``pose`` (or the nearest
-    free cell within :data:`ESCAPE_M`) to the goal. Sets ``log.ground_truth_route_m`` and
-    says it in ``log.cause_detail``: a route means ``what`` (the initial map, or the map and
-    the beliefs of the obstacles in the loop) closed a way the world leaves open, none that
-    the world itself is closed (with oracle perception too, a map's walls a little thicker
-    than the true ones can close a gap the world leaves just wide enough)."""
+    free cell within :data:`ESCAPE_M`) to the goal, and how much room that route has to spare
+    on each side (the widest clearance, in :data:`ROUTE_SPARE_STEP_M` steps up to
+    :data:`ROUTE_SPARE_MAX_M` beyond ``radius_m``, that still leaves one). Sets
+    ``log.ground_truth_route_m`` and ``log.ground_truth_route_spare_m`` and says them in
+    ``log.cause_detail``. A route means ``what`` (the initial map, or the map and the beliefs
+    of the obstacles in the loop) closed a way the world leaves open; none, that the world
+    itself is closed. With no room to spare, a map's walls a little thicker than the true ones
+    are enough to close it (with oracle perception too); with room to spare, the beliefs of
+    the obstacles are the likelier culprit."""
     from hetnav.worldgen.placement import ground_truth_path
 
-    gt = ground_truth_path(spec, tuple(obstacles), radius_m, body, start=pose, escape_m=ESCAPE_M)
+    def route(extra_m: float):
+        return ground_truth_path(
+            spec, tuple(obstacles), radius_m + extra_m, body, start=pose, escape_m=ESCAPE_M
+        )
+
+    gt = route(0.0)
     if gt is None:
         log.cause_detail += "; the ground truth leaves no route either"
         return
+    spare, k = 0.0, 1
+    while k * ROUTE_SPARE_STEP_M <= ROUTE_SPARE_MAX_M + 1e-9 and route(k * ROUTE_SPARE_STEP_M):
+        spare, k = k * ROUTE_SPARE_STEP_M, k + 1
     log.ground_truth_route_m = gt.length_m
+    log.ground_truth_route_spare_m = spare
     log.cause_detail += (
-        f"; the ground truth leaves a {gt.length_m:.1f} m route from the true pose: the "
-        f"{what} closed it"
+        f"; the ground truth leaves a {gt.length_m:.1f} m route from the true pose with "
+        f"{spare:.2f} m to spare on each side: the {what} closed it"
     )
 
 

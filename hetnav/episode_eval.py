@@ -26,7 +26,8 @@ Figures per configuration ``C``:
 Below the figures, the table written to ``episodes.md`` has one row per episode: its world,
 seed and new obstacles (``*`` marks one in the robot's band that the LiDAR plane misses), and
 per configuration the outcome with its cause and, for a collision, what was hit (for a
-``no_path`` whose world left a route, "route open").
+``no_path`` whose world left a route, "route open" with the room it had to spare on each
+side, ``EpisodeLog.ground_truth_route_spare_m``).
 """
 
 from __future__ import annotations
@@ -277,7 +278,10 @@ def _cell(r: dict[str, Any] | None) -> str:
         return "success"
     text = r["outcome"] + (f" ({r['cause']})" if r["cause"] else "")
     if _route_open(r):
-        text += ", route open"
+        spare = r.get("ground_truth_route_spare_m")
+        text += ", route open" + (
+            f" ({spare:.2f} m spare)" if spare is not None and math.isfinite(spare) else ""
+        )
     if r["collision"]:
         hit = _hit_obstacle(r)
         who = r.get("collided_with")
