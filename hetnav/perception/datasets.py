@@ -555,7 +555,11 @@ def build(
         records: list[dict[str, Any]] = []
         bar = tqdm(total=n, desc=f"render {split}", unit="img", disable=not progress)
         if workers > 1 and len(tasks) > 1:
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            from hetnav.suite.runner import _worker_init  # SIGINT to this process; die with it
+
+            with ProcessPoolExecutor(
+                workers, mp_context=get_context("spawn"), initializer=_worker_init
+            ) as pool:
                 for recs in pool.map(kind.worker, tasks):
                     records += recs
                     bar.update(len(recs))

@@ -380,6 +380,30 @@ def test_random_interruptions_of_the_main_process_and_workers_lose_nothing(bigge
     assert _lines(out) == want, events
 
 
+def test_a_killed_data_command_takes_its_render_workers_with_it(tmp_path):
+    """``hetnav data stereo --workers 2`` killed outright: its pool's workers die with it (they
+    ran on, idle, for as long as the machine did)."""
+    args = ["data", "stereo", "--out", str(tmp_path / "d"), "--workers", "2", "--no-progress"]
+    args += ["--n-corridor", "40", "--n-people", "10", "--n-chairs", "10", "--n-val", "2"]
+    args += ["--n-test", "2", "--n-ood", "1"]
+    proc = _start(args, tmp_path / "stderr.txt")
+    workers: list[int] = []
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and len(workers) < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+        workers = _workers(proc.pid)
+    assert len(workers) == 2, f"no pool seen: {(tmp_path / 'stderr.txt').read_text()[-400:]}"
+    proc.kill()
+    proc.wait(timeout=60)
+    deadline = time.monotonic() + 5
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    orphans = [w for w in workers if _alive(w)]
+    for w in orphans:  # not left behind by a failing run either
+        os.kill(w, signal.SIGKILL)
+    assert not orphans, "orphaned render workers run on"
+
+
 def test_sigint_to_a_worker_is_left_to_the_main_process(tmp_path):
     """Workers ignore SIGINT (a Ctrl-C reaches the whole process group; the main process
     stops them)."""
