@@ -302,8 +302,8 @@ def _train_depth_args(p: argparse.ArgumentParser) -> None:
         choices=("both", "stereo", "distil"),
         default="both",
         help="stereo: self-supervised training on the pairs; distil: the one-pass net learns "
-        "the post-processed output (from --init or the run folder's depth_stereo.pt); both "
-        "(default)",
+        "the post-processed output (from --init or the run folder's depth_stereo.pt; needs "
+        "--distil-steps); both (default): stereo, then distil where distil_steps > 0",
     )
     p.add_argument("--steps", type=_nonneg_int, help=f"stereo steps (default {d.steps})")
     p.add_argument(
