@@ -226,6 +226,9 @@ class EpisodeLog:
     # and how much wider than the planner's clearance that route stays, on each side, in
     # steps of ROUTE_SPARE_STEP_M (0: just wide enough; nan without a route)
     ground_truth_route_spare_m: float = math.nan
+    # the same without the new obstacles: the world's own narrowest passage on the way bounds
+    # the spare above (a real building's doors)
+    world_route_spare_m: float = math.nan
     detected: int = 0
     new_obstacles: int = 0
     settings: dict[str, Any] = field(default_factory=dict)
@@ -1414,31 +1417,41 @@ def _judge_no_path(log, spec, obstacles, pose: Pose2D, radius_m: float, body, wh
     free cell within :data:`ESCAPE_M`) to the goal, and how much room that route has to spare
     on each side (the widest clearance, in :data:`ROUTE_SPARE_STEP_M` steps up to
     :data:`ROUTE_SPARE_MAX_M` beyond ``radius_m``, that still leaves one). Sets
-    ``log.ground_truth_route_m`` and ``log.ground_truth_route_spare_m`` and says them in
-    ``log.cause_detail``. A route means ``what`` (the initial map, or the map and the beliefs
-    of the obstacles in the loop) closed a way the world leaves open; none, that the world
-    itself is closed. With no room to spare, a map's walls a little thicker than the true ones
-    are enough to close it (with oracle perception too); with room to spare, the beliefs of
-    the obstacles are the likelier culprit."""
+    ``log.ground_truth_route_m`` and ``log.ground_truth_route_spare_m`` (and, for comparison,
+    ``log.world_route_spare_m``, the same without the new obstacles: a real building's doors
+    bound both) and says them in ``log.cause_detail``. A route means ``what`` (the initial
+    map, or the map and the beliefs of the obstacles in the loop) closed a way the world
+    leaves open; none, that the world itself is closed. With no room to spare, a map's walls
+    a little thicker than the true ones are enough to close it (with oracle perception too);
+    with room to spare, the beliefs of the obstacles are the likelier culprit."""
     from hetnav.worldgen.placement import ground_truth_path
 
-    def route(extra_m: float):
+    def route(extra: tuple, extra_m: float):
         return ground_truth_path(
-            spec, tuple(obstacles), radius_m + extra_m, body, start=pose, escape_m=ESCAPE_M
+            spec, extra, radius_m + extra_m, body, start=pose, escape_m=ESCAPE_M
         )
 
-    gt = route(0.0)
+    def spare(extra: tuple) -> float:
+        room, k = 0.0, 1
+        while k * ROUTE_SPARE_STEP_M <= ROUTE_SPARE_MAX_M + 1e-9 and route(
+            extra, k * ROUTE_SPARE_STEP_M
+        ):
+            room, k = k * ROUTE_SPARE_STEP_M, k + 1
+        return room
+
+    gt = route(tuple(obstacles), 0.0)
     if gt is None:
         log.cause_detail += "; the ground truth leaves no route either"
         return
-    spare, k = 0.0, 1
-    while k * ROUTE_SPARE_STEP_M <= ROUTE_SPARE_MAX_M + 1e-9 and route(k * ROUTE_SPARE_STEP_M):
-        spare, k = k * ROUTE_SPARE_STEP_M, k + 1
     log.ground_truth_route_m = gt.length_m
-    log.ground_truth_route_spare_m = spare
+    log.ground_truth_route_spare_m = spare(tuple(obstacles))
+    log.world_route_spare_m = (
+        spare(()) if route((), 0.0) is not None else math.nan  # escape_m may fall short
+    )
     log.cause_detail += (
         f"; the ground truth leaves a {gt.length_m:.1f} m route from the true pose with "
-        f"{spare:.2f} m to spare on each side: the {what} closed it"
+        f"{log.ground_truth_route_spare_m:.2f} m to spare on each side (without the new "
+        f"obstacles {log.world_route_spare_m:.2f} m): the {what} closed it"
     )
 
 

@@ -27,7 +27,8 @@ Below the figures, the table written to ``episodes.md`` has one row per episode:
 seed and new obstacles (``*`` marks one in the robot's band that the LiDAR plane misses), and
 per configuration the outcome with its cause and, for a collision, what was hit (for a
 ``no_path`` whose world left a route, "route open" with the room it had to spare on each
-side, ``EpisodeLog.ground_truth_route_spare_m``).
+side, ``EpisodeLog.ground_truth_route_spare_m``, and the same without the new obstacles,
+``world_route_spare_m``).
 """
 
 from __future__ import annotations
@@ -279,9 +280,11 @@ def _cell(r: dict[str, Any] | None) -> str:
     text = r["outcome"] + (f" ({r['cause']})" if r["cause"] else "")
     if _route_open(r):
         spare = r.get("ground_truth_route_spare_m")
-        text += ", route open" + (
-            f" ({spare:.2f} m spare)" if spare is not None and math.isfinite(spare) else ""
-        )
+        world = r.get("world_route_spare_m")
+        text += ", route open"
+        if spare is not None and math.isfinite(spare):
+            text += f" ({spare:.2f} m spare"
+            text += f", {world:.2f} m without it)" if world is not None else ")"
     if r["collision"]:
         hit = _hit_obstacle(r)
         who = r.get("collided_with")

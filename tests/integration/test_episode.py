@@ -145,6 +145,7 @@ def test_blocked_corridor_ends_in_no_path(cache):
     assert "replanning failed" in log.cause_detail
     # the world itself is closed: the ground truth leaves no route either
     assert math.isnan(log.ground_truth_route_m) and math.isnan(log.ground_truth_route_spare_m)
+    assert math.isnan(log.world_route_spare_m)
     assert log.cause_detail.endswith("the ground truth leaves no route either")
     assert not log.collision and log.time_s < 60.0
     assert math.isnan(log.shortest_path_m)

@@ -65,13 +65,14 @@ def test_a_no_path_the_world_leaves_open_is_told_apart():
         **_r("fusion", 1, "no_path", "planning"),
         "ground_truth_route_m": 12.5,
         "ground_truth_route_spare_m": 0.1,
+        "world_route_spare_m": 0.25,
     }
     res = summarise([closed, open_], ("fusion",))
     assert res.figures["no_path_open_fusion"] == 1
     lines = res.sections[0].splitlines()
     assert next(ln for ln in lines if "| 0 |" in ln).endswith("| no_path (planning) |")
     row1 = next(ln for ln in lines if "| 1 |" in ln)
-    assert row1.endswith("no_path (planning), route open (0.10 m spare) |")
+    assert row1.endswith("no_path (planning), route open (0.10 m spare, 0.25 m without it) |")
     row = next(r for r in res.rows if r.name.startswith("no path, the world open"))
     assert row.value == 1 and "of 2 no_path episodes" in row.note
 
