@@ -651,8 +651,7 @@ class DepthTrainConfig:
         for f in ("batch_size", "threads", "checkpoint_every", "val_every"):
             if getattr(self, f) < 1:
                 raise ValueError(f"{f}: must be >= 1, got {getattr(self, f)}")
-        if self.distil_steps < 0:
-            raise ValueError(f"distil_steps: must be >= 0, got {self.distil_steps}")
+        _nonneg("distil_steps", self.distil_steps)
         _positive("distil_lr", self.distil_lr)
         if not 1 <= self.scales <= 4:
             raise ValueError(f"scales: must be in [1, 4], got {self.scales}")

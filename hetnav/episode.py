@@ -1424,30 +1424,29 @@ def _judge_no_path(log, spec, obstacles, pose: Pose2D, radius_m: float, body, wh
     leaves open; none, that the world itself is closed. With no room to spare, a map's walls
     a little thicker than the true ones are enough to close it (with oracle perception too);
     with room to spare, the beliefs of the obstacles are the likelier culprit."""
-    from hetnav.worldgen.placement import ground_truth_path
+    from hetnav.worldgen.placement import ground_truth_path, route_spare
 
-    def route(extra: tuple, extra_m: float):
-        return ground_truth_path(
-            spec, extra, radius_m + extra_m, body, start=pose, escape_m=ESCAPE_M
-        )
-
-    def spare(extra: tuple) -> float:
-        room, k = 0.0, 1
-        while k * ROUTE_SPARE_STEP_M <= ROUTE_SPARE_MAX_M + 1e-9 and route(
-            extra, k * ROUTE_SPARE_STEP_M
-        ):
-            room, k = k * ROUTE_SPARE_STEP_M, k + 1
-        return room
-
-    gt = route(tuple(obstacles), 0.0)
+    obstacles = tuple(obstacles)
+    gt = ground_truth_path(spec, obstacles, radius_m, body, start=pose, escape_m=ESCAPE_M)
     if gt is None:
         log.cause_detail += "; the ground truth leaves no route either"
         return
+
+    def spare(extra: tuple) -> float:
+        return route_spare(
+            spec,
+            extra,
+            radius_m,
+            body,
+            pose,
+            escape_m=ESCAPE_M,
+            step_m=ROUTE_SPARE_STEP_M,
+            max_m=ROUTE_SPARE_MAX_M,
+        )
+
     log.ground_truth_route_m = gt.length_m
-    log.ground_truth_route_spare_m = spare(tuple(obstacles))
-    log.world_route_spare_m = (
-        spare(()) if route((), 0.0) is not None else math.nan  # escape_m may fall short
-    )
+    log.ground_truth_route_spare_m = spare(obstacles)
+    log.world_route_spare_m = spare(())
     log.cause_detail += (
         f"; the ground truth leaves a {gt.length_m:.1f} m route from the true pose with "
         f"{log.ground_truth_route_spare_m:.2f} m to spare on each side (without the new "

@@ -401,14 +401,11 @@ def distil_net(
     student = build_net(cfg.model)
     student.load_state_dict(teacher.state_dict())
     student.eval()  # batch norm keeps the teacher's statistics; its affine terms still learn
-    for prm in student.parameters():
-        prm.requires_grad_(True)
     student.to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(student.parameters(), lr=cfg.distil_lr)
     options = {**_options(cfg, data), "stage": "distil", "teacher_sha256": teacher_sha256}
     last = out / "distil_last.pt"
     step, elapsed, log = resume_state(last, student, opt, options, resume)
-    student.eval()
     batches = _Batches(data, cfg, key=_DISTIL_KEY)
     bar = tqdm(
         total=cfg.distil_steps, initial=step, desc="distil depth", unit="step", disable=not progress
@@ -508,8 +505,9 @@ def train_depth(
         raise UsageError(f"{out}: cannot create the run folder: {exc.strerror}") from None
     stereo_path = out / "depth_stereo.pt"
     teacher_path = Path(cfg.init) if cfg.init and stage == "distil" else stereo_path
-    if stage == "distil":  # fails before the data loads
-        load_blob(teacher_path, FORMAT, FORMAT_VERSION, _REQUIRED)
+    tblob = None  # the teacher's weights: given (read here, before the data loads) or stage 1's
+    if stage == "distil":
+        tblob = load_blob(teacher_path, FORMAT, FORMAT_VERSION, _REQUIRED)
     torch.set_num_threads(cfg.threads)
     data = DepthTrainData.load(data_dir, progress=progress)
     (out / "options.json").write_text(
@@ -537,7 +535,8 @@ def train_depth(
             shutil.copyfile(stereo_path, path)
             summary.weights = str(path)
     if stage in ("both", "distil") and cfg.distil_steps > 0:
-        tblob = load_blob(teacher_path, FORMAT, FORMAT_VERSION, _REQUIRED)
+        if tblob is None:
+            tblob = load_blob(teacher_path, FORMAT, FORMAT_VERSION, _REQUIRED)
         if tblob.get("data_manifest_sha256") != data.manifest_sha256:
             raise UsageError(f"{teacher_path}: trained on another data set than {data_dir}")
         try:  # the student is the teacher's architecture, whatever this run's [model] says

@@ -22,6 +22,8 @@ from hetnav.worldgen.spec import Obstacle, WorldSpec
 __all__ = [
     "GroundTruthPath",
     "band_grid",
+    "clearance_m",
+    "connected",
     "grid_shape",
     "line_of_sight",
     "occupancy_grid",
@@ -71,15 +73,20 @@ def occupancy_grid(
     )
 
 
+def clearance_m(occupied: np.ndarray, resolution: float) -> np.ndarray:
+    """``(H, W)`` distance [m] from each cell centre to the nearest occupied cell's centre
+    (``inf`` everywhere when none is occupied)."""
+    occ = np.asarray(occupied, dtype=bool)
+    if not occ.any():
+        return np.full(occ.shape, np.inf)
+    return ndimage.distance_transform_edt(~occ) * resolution
+
+
 def traversable(occupied: np.ndarray, resolution: float, radius: float) -> np.ndarray:
     """Cells where a disc of ``radius`` [m] centred on the cell centre touches no occupied
     cell (conservative: the distance between cell centres must exceed ``radius`` plus half a
-    cell diagonal)."""
-    occ = np.asarray(occupied, dtype=bool)
-    if not occ.any():
-        return np.ones_like(occ)
-    dist = ndimage.distance_transform_edt(~occ) * resolution
-    return dist > radius + resolution * math.sqrt(0.5)
+    cell diagonal); :func:`clearance_m` thresholded."""
+    return clearance_m(occupied, resolution) > radius + resolution * math.sqrt(0.5)
 
 
 def line_of_sight(free: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
@@ -114,6 +121,19 @@ class GroundTruthPath:
     grid_length_m: float
 
 
+def connected(free: np.ndarray, grid: OccupancyGrid, start: Pose2D, goal: Pose2D) -> bool:
+    """Whether ``start`` and ``goal`` lie on ``free (H, W) bool`` cells of ``grid``'s geometry
+    that are 8-connected to each other (what :func:`shortest_path` needs to find one)."""
+    s = grid.world_to_cell([start.x, start.y])
+    g = grid.world_to_cell([goal.x, goal.y])
+    if not (grid.in_bounds(s) and grid.in_bounds(g)):
+        return False
+    if not (free[s[1], s[0]] and free[g[1], g[0]]):
+        return False
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3)))
+    return bool(labels[s[1], s[0]] == labels[g[1], g[0]])
+
+
 def shortest_path(
     free: np.ndarray, grid: OccupancyGrid, start: Pose2D, goal: Pose2D
 ) -> GroundTruthPath | None:
@@ -126,15 +146,10 @@ def shortest_path(
     """
     from skimage.graph import MCP_Geometric
 
+    if not connected(free, grid, start, goal):
+        return None
     s = grid.world_to_cell([start.x, start.y])
     g = grid.world_to_cell([goal.x, goal.y])
-    if not (grid.in_bounds(s) and grid.in_bounds(g)):
-        return None
-    if not (free[s[1], s[0]] and free[g[1], g[0]]):
-        return None
-    labels, _ = ndimage.label(free, structure=np.ones((3, 3)))
-    if labels[s[1], s[0]] != labels[g[1], g[0]]:
-        return None
     costs = np.where(free, 1.0, np.inf)
     mcp = MCP_Geometric(costs, fully_connected=True)
     mcp.find_costs([(int(s[1]), int(s[0]))], [(int(g[1]), int(g[0]))])

@@ -25,6 +25,8 @@ from hetnav.types import OccupancyGrid, Pose2D
 from hetnav.worldgen.groundtruth import (
     GroundTruthPath,
     band_grid,
+    clearance_m,
+    connected,
     grid_shape,
     shortest_path,
     traversable,
@@ -32,7 +34,7 @@ from hetnav.worldgen.groundtruth import (
 from hetnav.worldgen.obstacles import obstacle_primitives, random_dimensions, world_primitives
 from hetnav.worldgen.spec import Obstacle, WorldSpec
 
-__all__ = ["Placement", "ground_truth_path", "in_band", "place_on_path"]
+__all__ = ["Placement", "ground_truth_path", "in_band", "place_on_path", "route_spare"]
 
 #: grid of the placement checks [m/cell]
 PLACEMENT_RESOLUTION_M = 0.05
@@ -80,13 +82,48 @@ def ground_truth_path(
     geometry than ``robot_radius_m``), start from the nearest free cell within this distance
     instead (the path then leaves that step out)."""
     grid = _grid(spec)
-    prims = world_primitives(spec.walls, spec.obstacles + tuple(extra))
-    occ = band_grid(prims, spec, PLACEMENT_RESOLUTION_M, body_band)
-    free = traversable(occ, PLACEMENT_RESOLUTION_M, robot_radius_m)
+    free = traversable(_occupied(spec, extra, body_band), PLACEMENT_RESOLUTION_M, robot_radius_m)
     start = start or spec.start
     if escape_m > 0:
         start = _nearest_free(free, grid, start, escape_m)
     return shortest_path(free, grid, start, spec.goal)
+
+
+def route_spare(
+    spec: WorldSpec,
+    extra: tuple[Obstacle, ...],
+    robot_radius_m: float,
+    body_band: tuple[float, float],
+    start: Pose2D,
+    *,
+    escape_m: float,
+    step_m: float,
+    max_m: float,
+) -> float:
+    """How much room [m] a route from ``start`` to the goal keeps on each side beyond
+    ``robot_radius_m``: the largest multiple of ``step_m`` up to ``max_m`` with which
+    :func:`ground_truth_path` (same arguments) would still find one; ``nan`` where it finds
+    none at ``robot_radius_m`` itself. The occupancy and its distance transform are built
+    once for every radius tried."""
+    grid = _grid(spec)
+    clear = clearance_m(_occupied(spec, extra, body_band), PLACEMENT_RESOLUTION_M)
+    half_diagonal = PLACEMENT_RESOLUTION_M * math.sqrt(0.5)  # as in traversable
+    room = math.nan
+    for k in range(int(round(max_m / step_m)) + 1):
+        free = clear > robot_radius_m + k * step_m + half_diagonal
+        if not connected(free, grid, _nearest_free(free, grid, start, escape_m), spec.goal):
+            break
+        room = k * step_m
+    return room
+
+
+def _occupied(
+    spec: WorldSpec, extra: tuple[Obstacle, ...], body_band: tuple[float, float]
+) -> np.ndarray:
+    """The placement grid's occupancy in ``body_band``: walls, the world's obstacles and
+    ``extra``."""
+    prims = world_primitives(spec.walls, spec.obstacles + tuple(extra))
+    return band_grid(prims, spec, PLACEMENT_RESOLUTION_M, body_band)
 
 
 def _nearest_free(free: np.ndarray, grid: OccupancyGrid, p: Pose2D, within_m: float) -> Pose2D:

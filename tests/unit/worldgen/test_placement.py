@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hetnav.worldgen.obstacles import obstacle_primitives, world_primitives
-from hetnav.worldgen.placement import ground_truth_path, in_band, place_on_path
+from hetnav.worldgen.placement import ground_truth_path, in_band, place_on_path, route_spare
 from hetnav.worldgen.spec import Obstacle, WorldSpec
 
 WORLDS = Path(__file__).resolve().parents[3] / "worlds"
@@ -52,8 +52,8 @@ def test_a_start_too_near_the_geometry_escapes_to_the_nearest_free_cell(corridor
     # a box 0.1 m ahead of the start, off the path's side: the start's own cell is within
     # the footprint's radius of it, a cell 0.3 m back is not
     s = spec.start
-    box = Obstacle("box", s.x + 0.45 * math.cos(s.theta), s.y + 0.45 * math.sin(s.theta))
-    box = Obstacle("box", box.x, box.y, 0.0, 0.5, 0.5, 1.0)
+    x, y = s.x + 0.45 * math.cos(s.theta), s.y + 0.45 * math.sin(s.theta)
+    box = Obstacle("box", x, y, 0.0, 0.5, 0.5, 1.0)
     assert ground_truth_path(spec, (box,), 0.25, (0.0, 0.6)) is None
     gt = ground_truth_path(spec, (box,), 0.25, (0.0, 0.6), escape_m=0.5)
     assert gt is not None and gt.length_m > 0
@@ -62,6 +62,25 @@ def test_a_start_too_near_the_geometry_escapes_to_the_nearest_free_cell(corridor
     plain = ground_truth_path(spec, (), 0.25, (0.0, 0.6))
     assert free is not None and plain is not None and free.length_m == plain.length_m
     assert ground_truth_path(spec, (box,), 0.25, (0.0, 0.6), escape_m=0.05) is None
+
+
+def test_route_spare_is_the_widest_clearance_ground_truth_path_still_finds(corridor):
+    spec, _ = corridor
+    kw = {"escape_m": 0.5, "step_m": 0.05, "max_m": 0.25}
+    band = (0.0, 0.6)
+    # the open corridor (2.4 m wide) has more room than is measured
+    assert route_spare(spec, (), 0.25, band, spec.start, **kw) == pytest.approx(0.25)
+    # a box narrows it half way along, a wall of boxes closes it
+    xm = (spec.start.x + spec.goal.x) / 2
+    y0 = spec.start.y
+    narrow = (Obstacle("box", xm, y0 + 0.45, 0.0, 0.5, 1.5, 1.0),)
+    room = route_spare(spec, narrow, 0.25, band, spec.start, **kw)
+    assert 0.0 <= room < 0.25
+    k = round(room / 0.05)
+    assert ground_truth_path(spec, narrow, 0.25 + k * 0.05, band, escape_m=0.5) is not None
+    assert ground_truth_path(spec, narrow, 0.25 + (k + 1) * 0.05, band, escape_m=0.5) is None
+    wall = tuple(Obstacle("box", xm, y0 + dy, 0.0, 0.5, 0.6, 1.0) for dy in (-0.9, -0.3, 0.3, 0.9))
+    assert math.isnan(route_spare(spec, wall, 0.25, band, spec.start, **kw))
 
 
 def test_placement_is_deterministic_by_rng(corridor):
