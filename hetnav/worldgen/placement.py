@@ -7,11 +7,22 @@ of the path, in random orientation and of random size and height from the obstac
 (:func:`hetnav.worldgen.obstacles.random_dimensions`). Each placement is checked on the
 ground truth: the obstacle is in the way (some part of it within the robot's radius of the
 path, so that a robot that kept to its plan would touch it or pass under it), touches no wall
-or other obstacle, keeps clear of the start and the goal, and the start stays connected to
-the goal with every obstacle in the robot's height band present, for the robot's footprint
-grown by ``passage_margin_m`` (so an episode can always be won by going around, through a
-gap at least ``2 * (radius + margin)`` wide; a world whose own passages are narrower keeps
-the widest margin it allows, and the placement notes it).
+or other obstacle, keeps clear of the start and the goal, and leaves a way around it with
+every obstacle in the robot's height band present: the path's cells just before it still
+connect to those just after it for the robot's footprint grown by ``passage_margin_m`` (a
+gap at least ``2 * (radius + margin)`` wide), and the start still connects to the goal.
+
+The margin is the widest the world itself allows, judged where it matters: around each
+obstacle, the widest rung of ``(passage_margin_m, 0.15, 0.05, 0)`` with which the world
+alone links the path before it to the path after it; from start to goal, the widest with
+which the world alone links them (a real building's narrowest door). Where no obstacle in
+the way can leave that much (a corridor too narrow for an obstacle within the robot's radius
+of its centre line and a 1 m gap beside it), the margin asked steps down a rung after every
+``_ATTEMPTS`` attempts. :attr:`Placement.margin_m` gives what each obstacle keeps in the
+end, and ``notes`` names each obstacle kept narrower than asked, and why. (Until stop 33 the
+margin of the narrowest passage anywhere from start to goal applied everywhere: in
+``willow-0``, a start 0.35 m from a wall left every new obstacle, 20 m on in a 1.5 m
+corridor, only the planner's own clearance.)
 """
 
 from __future__ import annotations
@@ -20,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from hetnav.types import OccupancyGrid, Pose2D
 from hetnav.worldgen.groundtruth import (
@@ -41,6 +53,8 @@ PLACEMENT_RESOLUTION_M = 0.05
 #: free space kept around the start and the goal [m]
 KEEP_CLEAR_M = 0.8
 _ATTEMPTS = 30
+#: length of path on either side of a new obstacle whose cells must stay linked [m]
+WINDOW_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -49,12 +63,64 @@ class Placement:
 
     obstacles : the new obstacles, in path order
     arc_m : (K,) where along the path each was aimed [m]
-    notes : why fewer than asked were placed (empty when all were)
+    notes : why fewer than asked were placed, and where a passage was kept narrower than
+        asked (empty when neither)
+    margin_m : (K,) the margin kept around each, beyond the robot's radius, on either side
+        of the passage that bypasses it [m]
     """
 
     obstacles: tuple[Obstacle, ...]
     arc_m: tuple[float, ...]
     notes: tuple[str, ...] = ()
+    margin_m: tuple[float, ...] = ()
+
+
+class _Room:
+    """Which cells of the placement grid a footprint of ``radius + margin`` fits on, and
+    how they connect, for one clearance field (one labelling per margin asked)."""
+
+    def __init__(self, clear: np.ndarray, radius_m: float, grid: OccupancyGrid) -> None:
+        self.clear = clear
+        self.radius_m = radius_m
+        self.radius = radius_m + grid.resolution * math.sqrt(0.5)  # as in traversable
+        self.grid = grid
+        self._labels: dict[float, np.ndarray] = {}
+
+    def with_cells(self, cells: np.ndarray, upto_m: float) -> _Room:
+        """This room with the occupied ``cells (H, W) bool`` added, exact for every margin
+        up to ``upto_m`` (their distance transform is taken over their bounding box grown
+        by the largest footprint asked, not over the whole grid)."""
+        iy, ix = np.nonzero(cells)
+        clear = self.clear.copy()
+        if len(ix):
+            pad = int(math.ceil((self.radius + upto_m) / self.grid.resolution)) + 2
+            h, w = cells.shape
+            ys = slice(max(iy.min() - pad, 0), min(iy.max() + pad + 1, h))
+            xs = slice(max(ix.min() - pad, 0), min(ix.max() + pad + 1, w))
+            near = clearance_m(cells[ys, xs], self.grid.resolution)
+            clear[ys, xs] = np.minimum(clear[ys, xs], near)
+        return _Room(clear, self.radius_m, self.grid)
+
+    def labels(self, margin_m: float) -> np.ndarray:
+        if margin_m not in self._labels:
+            free = self.clear > self.radius + margin_m
+            self._labels[margin_m] = ndimage.label(free, structure=np.ones((3, 3)))[0]
+        return self._labels[margin_m]
+
+    def links(self, margin_m: float, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether some cell of ``a (N, 2)`` and some cell of ``b (M, 2)`` (``(ix, iy)``)
+        are free with ``margin_m`` and connected."""
+        lab = self.labels(margin_m)
+        la, lb = lab[a[:, 1], a[:, 0]], lab[b[:, 1], b[:, 0]]
+        return bool(np.intersect1d(la[la > 0], lb[lb > 0]).size)
+
+    def joins(self, margin_m: float, a: Pose2D, b: Pose2D) -> bool:
+        """Whether the cells of poses ``a`` and ``b`` are free with ``margin_m`` and
+        connected (:func:`hetnav.worldgen.groundtruth.connected`)."""
+        ca, cb = self.grid.world_to_cell([a.x, a.y]), self.grid.world_to_cell([b.x, b.y])
+        if not (self.grid.in_bounds(ca) and self.grid.in_bounds(cb)):
+            return False
+        return self.links(margin_m, np.array([ca]), np.array([cb]))
 
 
 def in_band(o: Obstacle, band: tuple[float, float]) -> bool:
@@ -203,33 +269,50 @@ def place_on_path(
     ends = np.array([[spec.start.x, spec.start.y], [spec.goal.x, spec.goal.y]])
     n_dense = max(int(math.ceil(length / 0.05)), 2)
     dense = np.stack([_point_at(pts, cum, s)[0] for s in np.linspace(0.0, length, n_dense)])
-    # a world narrower than the margin asks (a real building's doors) keeps its own width
-    margin = passage_margin_m
-    for m in (passage_margin_m, 0.15, 0.05, 0.0):
-        if m <= passage_margin_m and ground_truth_path(spec, (), robot_radius_m + m, body_band):
-            margin = m
-            break
+    grid = _grid(spec)
+    dense_arc = np.linspace(0.0, length, n_dense)
+    dense_cells = np.array([grid.world_to_cell(q) for q in dense], dtype=np.int64)
+    inside = (dense_cells >= 0).all(axis=1) & (dense_cells < [w, h]).all(axis=1)
+    ladder = tuple(m for m in (passage_margin_m, 0.15, 0.05, 0.0) if m <= passage_margin_m)
+    world = _Room(
+        clearance_m(_occupied(spec, (), body_band), PLACEMENT_RESOLUTION_M), robot_radius_m, grid
+    )
+    # from start to goal, the widest margin the world allows (its narrowest door) ...
+    margin = next((m for m in ladder if world.joins(m, spec.start, spec.goal)), passage_margin_m)
     if margin < passage_margin_m:
         notes.append(
-            f"passages kept {2 * (robot_radius_m + margin):.2f} m wide (the world has none "
-            f"{2 * (robot_radius_m + passage_margin_m):.2f} m wide from start to goal)"
+            f"from start to goal, passages kept {2 * (robot_radius_m + margin):.2f} m wide (the "
+            f"world has none {2 * (robot_radius_m + passage_margin_m):.2f} m wide all the way)"
         )
+
+    def window(s: float, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """The path's cells just before and just after ``reach`` either side of arc ``s``."""
+        before = (dense_arc >= s - reach - WINDOW_M) & (dense_arc <= s - reach) & inside
+        after = (dense_arc >= s + reach) & (dense_arc <= s + reach + WINDOW_M) & inside
+        return dense_cells[before], dense_cells[after]
+
     placed: list[Obstacle] = []
     arcs: list[float] = []
+    roomy: list[float] = []  # the margin the world alone leaves about each
+    wins: list[tuple[np.ndarray, np.ndarray] | None] = []
+    checks: list[tuple[float, tuple[np.ndarray, np.ndarray]]] = []
+    new_cells = np.zeros((h, w), dtype=bool)
     for k, kind in enumerate(kinds):
         ok = False
-        for _ in range(_ATTEMPTS):
+        for attempt in range(_ATTEMPTS * len(ladder)):
             s = lo + slot * (k + float(rng.uniform(0.1, 0.9)))
             p, tangent = _point_at(pts, cum, s)
             normal = np.array([-tangent[1], tangent[0]])
-            c = p + normal * float(rng.uniform(-lateral_max_m, lateral_max_m))
+            offset = float(rng.uniform(-lateral_max_m, lateral_max_m))
+            c = p + normal * offset
             L, W, H, z0 = random_dimensions(kind, rng)
             H = H if height_m is None else float(height_m)
             z0 = z0 if z_min_m is None else float(z_min_m)
             yaw = float(rng.uniform(-math.pi, math.pi))
             col = colour if colour is not None else random_obstacle_colour(rng)
             o = Obstacle(kind, float(c[0]), float(c[1]), yaw, L, W, H, z0, col)  # type: ignore[arg-type]
-            shapes = obstacle_primitives(o, 0).band(-1e3, 1e3)
+            prims = obstacle_primitives(o, 0)
+            shapes = prims.band(-1e3, 1e3)
             # clear of the start and the goal by the robot's radius and a margin
             if np.min(shapes.signed_distance(ends)) < robot_radius_m + KEEP_CLEAR_M:
                 continue
@@ -239,14 +322,50 @@ def place_on_path(
             cells = shapes.rasterize(x0, y0, PLACEMENT_RESOLUTION_M, w, h)
             if (cells & taken).any():
                 continue
-            passable = ground_truth_path(spec, (*placed, o), robot_radius_m + margin, body_band)
-            if passable is None:
+            # ... and around each obstacle the widest the world itself allows there: the
+            # path just before it still reaches the path just after it with that margin.
+            # Where an obstacle in the way cannot leave so much (a corridor too narrow), the
+            # margin asked, there and from start to goal, steps down a rung after every
+            # ``_ATTEMPTS`` attempts
+            reach = abs(offset) + 0.5 * math.hypot(L, W) + robot_radius_m + passage_margin_m
+            win = window(s, reach)
+            rung = next((i for i, m in enumerate(ladder) if world.links(m, *win)), None)
+            step = attempt // _ATTEMPTS
+            local = None if rung is None else ladder[min(rung + step, len(ladder) - 1)]
+            through = min(margin, ladder[min(step, len(ladder) - 1)])
+            body = prims.band(*body_band).rasterize(x0, y0, PLACEMENT_RESOLUTION_M, w, h)
+            room = world.with_cells(new_cells | body, passage_margin_m)
+            if not room.joins(through, spec.start, spec.goal):
+                continue
+            todo = checks + ([(local, win)] if local is not None else [])
+            if not all(room.links(m, *wi) for m, wi in todo):
                 continue
             placed.append(o)
             arcs.append(s)
+            roomy.append(margin if rung is None else ladder[rung])
+            wins.append(win if rung is not None else None)
+            if local is not None:
+                checks.append((local, win))
             taken |= cells
+            new_cells |= body
             ok = True
             break
         if not ok:
-            notes.append(f"{kind}: no free place near the path in {_ATTEMPTS} attempts")
-    return Placement(tuple(placed), tuple(arcs), tuple(notes))
+            notes.append(
+                f"{kind}: no free place near the path in {_ATTEMPTS * len(ladder)} attempts"
+            )
+    # the margin each keeps in the end, with all of them placed
+    final = world.with_cells(new_cells, passage_margin_m)
+    margins = [
+        margin if wi is None else next((m for m in ladder if final.links(m, *wi)), 0.0)
+        for wi in wins
+    ]
+    for o, s, m, r in zip(placed, arcs, margins, roomy, strict=True):
+        if m < passage_margin_m:
+            why = "the world is narrower there" if r == m else "no place in the way left more"
+            notes.append(
+                f"{o.kind} at {s:.1f} m along the path: passage kept "
+                f"{2 * (robot_radius_m + m):.2f} m wide, not "
+                f"{2 * (robot_radius_m + passage_margin_m):.2f} m ({why})"
+            )
+    return Placement(tuple(placed), tuple(arcs), tuple(notes), tuple(margins))

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from hetnav.types import Pose2D
 from hetnav.worldgen.obstacles import obstacle_primitives, world_primitives
 from hetnav.worldgen.placement import ground_truth_path, in_band, place_on_path, route_spare
-from hetnav.worldgen.spec import Obstacle, WorldSpec
+from hetnav.worldgen.spec import Extent, GeneratorInfo, Obstacle, Wall, WorldSpec
 
 WORLDS = Path(__file__).resolve().parents[3] / "worlds"
 KINDS = ("person", "chair", "table", "box", "low", "overhang", "slab")
@@ -102,3 +104,61 @@ def test_in_band():
     assert in_band(Obstacle("low", 0, 0, 0, 0.5, 0.5, 0.1), (0.0, 0.6))
     assert not in_band(Obstacle("slab", 0, 0, 0, 0.5, 0.5, 0.1, 0.9), (0.0, 0.6))
     assert in_band(Obstacle("overhang", 0, 0, 0, 0.5, 0.5, 0.2, 0.5), (0.0, 0.6))
+
+
+def _hall(width_m: float, door_m: float | None = None) -> WorldSpec:
+    """A straight 20 m corridor ``width_m`` wide (inner faces), with, where ``door_m`` is
+    given, a door that wide 1.5 m after the start."""
+    t, h = 0.2, width_m / 2
+    walls = [
+        Wall(-0.2, -h - t / 2, 20.2, -h - t / 2, t, 2.5),
+        Wall(-0.2, h + t / 2, 20.2, h + t / 2, t, 2.5),
+        Wall(-0.1, -h, -0.1, h, t, 2.5),
+        Wall(20.1, -h, 20.1, h, t, 2.5),
+    ]
+    if door_m is not None:
+        walls += [Wall(2.3, -h, 2.3, -door_m / 2, t, 2.5), Wall(2.3, door_m / 2, 2.3, h, t, 2.5)]
+    return WorldSpec(
+        name="test-hall",
+        generator=GeneratorInfo("hand", 0, {}),
+        extent=Extent(-0.4, -h - t - 0.1, 20.4, h + t + 0.1),
+        walls=tuple(walls),
+        obstacles=(),
+        start=Pose2D(0.8, 0.0, 0.0),
+        goal=Pose2D(19.2, 0.0, 0.0),
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_narrow_door_by_the_start_does_not_narrow_the_passages_beyond_it(seed):
+    # the door leaves 0.05 m beside a 0.30 m footprint, the 2.4 m corridor far more: the
+    # obstacles in the corridor keep the full margin (a 1.0 m passage), not the door's
+    spec = _hall(2.4, door_m=0.72)
+    band = (0.0, 0.6)
+    assert ground_truth_path(spec, (), 0.25 + 0.05, band) is not None
+    assert ground_truth_path(spec, (), 0.25 + 0.15, band) is None
+    path = ground_truth_path(spec, (), 0.25, band)
+    assert path is not None
+    pl = place_on_path(spec, path.points, ["box", "chair", "table"], np.random.default_rng(seed))
+    assert len(pl.obstacles) == 3, pl.notes
+    assert pl.margin_m == (0.25, 0.25, 0.25)
+    beyond = replace(spec, start=Pose2D(3.5, 0.0, 0.0))
+    assert ground_truth_path(beyond, pl.obstacles, 0.25 + 0.25, band) is not None
+    # and still through the door, at its own width
+    assert ground_truth_path(spec, pl.obstacles, 0.25 + 0.05, band) is not None
+
+
+def test_a_corridor_too_narrow_for_the_margin_keeps_what_an_obstacle_in_the_way_leaves():
+    # 1.3 m wide: an obstacle within the robot's radius of the centre line leaves at most
+    # about 0.9 m beside it, so not the 1.0 m asked; it is placed anyway, with less, and
+    # the notes say how much
+    spec = _hall(1.3)
+    band = (0.0, 0.6)
+    path = ground_truth_path(spec, (), 0.25, band)
+    assert path is not None
+    pl = place_on_path(spec, path.points, ["box", "person"], np.random.default_rng(4))
+    assert len(pl.obstacles) == 2, pl.notes
+    assert all(m < 0.25 for m in pl.margin_m)
+    assert sum("passage kept" in n and "no place in the way left more" in n for n in pl.notes) == 2
+    tightest = min(pl.margin_m)
+    assert ground_truth_path(spec, pl.obstacles, 0.25 + tightest, band) is not None
