@@ -49,7 +49,10 @@ it. :class:`RimTriangulator` takes, for each earlier frame ``i``, up to ``RIM_CO
 ``P = o + (h / s) d`` of the latest frame's rim, their bearing ``beta`` and range ``|P - o_i|``
 from that frame's camera centre, and the range that frame's rim has at ``beta``,
 ``h / s_i(beta)`` (interpolated over its columns; points outside its bearings are left out;
-``RIM_EARLIER`` earlier frames, spread over the window).
+``RIM_EARLIER`` earlier frames, spread over the window, among those whose camera centre lies
+at least ``RIM_MIN_BASELINE_M`` from the latest one's: a frame from the same place has no
+parallax, fits every height with zero residual, and with enough of them a height near zero,
+whose points fall outside the views that do have a baseline, won the search).
 The residual ``e = |P - o_i| - h / s_i(beta)`` has the standard deviation ``sigma_e`` of the two
 ranges' pixel errors (``rho^2 / |h|`` per unit of slope, ``RIM_SIGMA_PX`` pixels of it) and of
 the camera centres' (``RIM_POSITION_SIGMA_M``). ``chi^2(h) = sum (e / sigma_e)^2`` is searched
@@ -118,6 +121,9 @@ RIM_HEIGHT_RANGE_M = (0.02, 3.0)
 #: ... the frames a rim needs, and the earlier ones it is compared with (spread over them)
 RIM_MIN_FRAMES = 4
 RIM_EARLIER = 6
+#: ... an earlier frame whose camera centre lies nearer than this to the latest one's has no
+#: parallax against it and is left out (a robot that stands still, or turns on the spot) [m]
+RIM_MIN_BASELINE_M = 0.05
 #: heights searched on the log grid
 RIM_GRID = 40
 
@@ -271,14 +277,19 @@ class RimTriangulator:
             self.estimate, self.height_m = est
 
     def _pairs(self):
-        """The latest frame's sampled columns and, per earlier frame, what it needs."""
+        """The latest frame's sampled columns and, per earlier frame with a baseline to it,
+        what it needs (None when fewer than ``RIM_MIN_FRAMES - 1`` have one)."""
         o_j, d_j, s_j = self._frames[-1]
         # the middle of its columns: seen from farther back, a point near the rim's ends
         # falls outside the rim for heights beyond the true one
         m = len(s_j)
         idx = np.unique(np.linspace(0.2 * (m - 1), 0.8 * (m - 1), RIM_COLUMNS).round().astype(int))
         earlier = []
-        frames = list(self._frames)[:-1]
+        frames = [
+            f for f in list(self._frames)[:-1] if np.hypot(*(f[0] - o_j)) >= RIM_MIN_BASELINE_M
+        ]
+        if len(frames) < RIM_MIN_FRAMES - 1:
+            return None
         pick = np.unique(np.linspace(0, len(frames) - 1, min(RIM_EARLIER, len(frames))).round())
         for o_i, d_i, s_i in (frames[int(k)] for k in pick):
             ref = math.atan2(*d_i[len(d_i) // 2][::-1])
@@ -311,6 +322,8 @@ class RimTriangulator:
         if len(self._frames) < RIM_MIN_FRAMES:
             return None
         parts = self._pairs()
+        if parts is None:
+            return None
         sign = float(np.sign(1.0 / parts[2][0]))
         lo, hi = RIM_HEIGHT_RANGE_M
         grid = sign * np.geomspace(lo, hi, RIM_GRID)

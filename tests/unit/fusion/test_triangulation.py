@@ -3,6 +3,7 @@ horizontal rims, which range what a forward-moving camera has straight ahead."""
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -422,6 +423,28 @@ def test_no_baseline_or_no_single_height_gives_no_rim():
         h = rng.choice([-0.45, -0.25], size=len(b))
         mixed.add(o, RimRays(np.stack([np.cos(b), np.sin(b)], axis=1), h / rho))
     assert mixed.estimate is None
+
+
+def test_frames_from_where_the_camera_stood_still_do_not_range_a_rim():
+    """``hetnav run worlds/corridor-5.json --seed 57`` (trained nets), t = 18.4-19.4 s: a
+    box's base rim over 15 frames, the last 7 from one camera centre (the robot waited for a
+    path). Those frames fit every height equally well, and let a rim 2 cm below the camera,
+    0.12 m ahead, win with a sigma of 3 mm: the box's cloud went there and closed the
+    corridor. Left out, the rim stays on the floor, at the box's 2.6 m."""
+    data = np.load(Path(__file__).parent / "data" / "rim_stood_still.npz")
+    rim = RimTriangulator(int(data["window"]), 1.0)
+    rim.sigma_s = float(data["sigma_s"])
+    n = sum(k.startswith("origin_") for k in data.files)
+    ranges = []
+    for k in range(n):
+        o = data[f"origin_{k:02d}"]
+        rim.add(o, RimRays(data[f"dirs_{k:02d}"], data[f"slopes_{k:02d}"]))
+        if rim.estimate is not None:
+            ranges.append(float(np.hypot(*(rim.estimate.xy - o))))
+    origins = np.array([data[f"origin_{k:02d}"] for k in range(n)])
+    assert (np.hypot(*(origins[-7:] - origins[-1]).T) < 1e-9).all()  # the robot stood still
+    assert rim.height_m == pytest.approx(-CAM.T_base_camera[2, 3], abs=0.06)  # the floor
+    assert min(ranges[-7:]) > 2.2
 
 
 @pytest.mark.parametrize("rims", [False, True])
