@@ -51,8 +51,8 @@ from that frame's camera centre, and the range that frame's rim has at ``beta``,
 ``h / s_i(beta)`` (interpolated over its columns; points outside its bearings are left out;
 ``RIM_EARLIER`` earlier frames, spread over the window, among those whose camera centre lies
 at least ``RIM_MIN_BASELINE_M`` from the latest one's: a frame from the same place has no
-parallax, fits every height with zero residual, and with enough of them a height near zero,
-whose points fall outside the views that do have a baseline, won the search).
+parallax and fits every height with zero residual; with enough such frames a height near
+zero, whose points fall outside the views that do have a baseline, would win the search).
 The residual ``e = |P - o_i| - h / s_i(beta)`` has the standard deviation ``sigma_e`` of the two
 ranges' pixel errors (``rho^2 / |h|`` per unit of slope, ``RIM_SIGMA_PX`` pixels of it) and of
 the camera centres' (``RIM_POSITION_SIGMA_M``). ``chi^2(h) = sum (e / sigma_e)^2`` is searched
