@@ -24,6 +24,7 @@ __all__ = [
     "band_grid",
     "clearance_m",
     "connected",
+    "fits",
     "grid_shape",
     "line_of_sight",
     "occupancy_grid",
@@ -82,11 +83,17 @@ def clearance_m(occupied: np.ndarray, resolution: float) -> np.ndarray:
     return ndimage.distance_transform_edt(~occ) * resolution
 
 
+def fits(clear: np.ndarray, resolution: float, radius: float) -> np.ndarray:
+    """Cells of a :func:`clearance_m` field where a disc of ``radius`` [m] centred on the cell
+    centre touches no occupied cell (conservative: the distance between cell centres must
+    exceed ``radius`` plus half a cell diagonal)."""
+    return clear > radius + resolution * math.sqrt(0.5)
+
+
 def traversable(occupied: np.ndarray, resolution: float, radius: float) -> np.ndarray:
     """Cells where a disc of ``radius`` [m] centred on the cell centre touches no occupied
-    cell (conservative: the distance between cell centres must exceed ``radius`` plus half a
-    cell diagonal); :func:`clearance_m` thresholded."""
-    return clearance_m(occupied, resolution) > radius + resolution * math.sqrt(0.5)
+    cell: :func:`fits` on :func:`clearance_m`."""
+    return fits(clearance_m(occupied, resolution), resolution, radius)
 
 
 def line_of_sight(free: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:

@@ -39,6 +39,7 @@ from hetnav.worldgen.groundtruth import (
     band_grid,
     clearance_m,
     connected,
+    fits,
     grid_shape,
     shortest_path,
     traversable,
@@ -82,18 +83,17 @@ class _Room:
     def __init__(self, clear: np.ndarray, radius_m: float, grid: OccupancyGrid) -> None:
         self.clear = clear
         self.radius_m = radius_m
-        self.radius = radius_m + grid.resolution * math.sqrt(0.5)  # as in traversable
         self.grid = grid
         self._labels: dict[float, np.ndarray] = {}
 
     def with_cells(self, cells: np.ndarray, upto_m: float) -> _Room:
         """This room with the occupied ``cells (H, W) bool`` added, exact for every margin
         up to ``upto_m`` (their distance transform is taken over their bounding box grown
-        by the largest footprint asked, not over the whole grid)."""
+        by the largest footprint asked, and a cell diagonal, not over the whole grid)."""
         iy, ix = np.nonzero(cells)
         clear = self.clear.copy()
         if len(ix):
-            pad = int(math.ceil((self.radius + upto_m) / self.grid.resolution)) + 2
+            pad = int(math.ceil((self.radius_m + upto_m) / self.grid.resolution)) + 2
             h, w = cells.shape
             ys = slice(max(iy.min() - pad, 0), min(iy.max() + pad + 1, h))
             xs = slice(max(ix.min() - pad, 0), min(ix.max() + pad + 1, w))
@@ -103,7 +103,7 @@ class _Room:
 
     def labels(self, margin_m: float) -> np.ndarray:
         if margin_m not in self._labels:
-            free = self.clear > self.radius + margin_m
+            free = fits(self.clear, self.grid.resolution, self.radius_m + margin_m)
             self._labels[margin_m] = ndimage.label(free, structure=np.ones((3, 3)))[0]
         return self._labels[margin_m]
 
@@ -173,10 +173,9 @@ def route_spare(
     once for every radius tried."""
     grid = _grid(spec)
     clear = clearance_m(_occupied(spec, extra, body_band), PLACEMENT_RESOLUTION_M)
-    half_diagonal = PLACEMENT_RESOLUTION_M * math.sqrt(0.5)  # as in traversable
     room = math.nan
     for k in range(int(round(max_m / step_m)) + 1):
-        free = clear > robot_radius_m + k * step_m + half_diagonal
+        free = fits(clear, PLACEMENT_RESOLUTION_M, robot_radius_m + k * step_m)
         if not connected(free, grid, _nearest_free(free, grid, start, escape_m), spec.goal):
             break
         room = k * step_m
@@ -267,11 +266,10 @@ def place_on_path(
     x0, y0, w, h = grid_shape(spec, PLACEMENT_RESOLUTION_M)
     taken = static.rasterize(x0, y0, PLACEMENT_RESOLUTION_M, w, h)
     ends = np.array([[spec.start.x, spec.start.y], [spec.goal.x, spec.goal.y]])
-    n_dense = max(int(math.ceil(length / 0.05)), 2)
-    dense = np.stack([_point_at(pts, cum, s)[0] for s in np.linspace(0.0, length, n_dense)])
+    dense_arc = np.linspace(0.0, length, max(int(math.ceil(length / 0.05)), 2))
+    dense = np.stack([_point_at(pts, cum, s)[0] for s in dense_arc])
     grid = _grid(spec)
-    dense_arc = np.linspace(0.0, length, n_dense)
-    dense_cells = np.array([grid.world_to_cell(q) for q in dense], dtype=np.int64)
+    dense_cells = grid.world_to_cell(dense)
     inside = (dense_cells >= 0).all(axis=1) & (dense_cells < [w, h]).all(axis=1)
     ladder = tuple(m for m in (passage_margin_m, 0.15, 0.05, 0.0) if m <= passage_margin_m)
     world = _Room(
@@ -293,9 +291,9 @@ def place_on_path(
 
     placed: list[Obstacle] = []
     arcs: list[float] = []
-    roomy: list[float] = []  # the margin the world alone leaves about each
-    wins: list[tuple[np.ndarray, np.ndarray] | None] = []
-    checks: list[tuple[float, tuple[np.ndarray, np.ndarray]]] = []
+    # per placed obstacle: the margin the world alone leaves about it, the margin asked
+    # there and the path's cells either side (None where the world links them at none)
+    about: list[tuple[float, float, tuple[np.ndarray, np.ndarray]] | None] = []
     new_cells = np.zeros((h, w), dtype=bool)
     for k, kind in enumerate(kinds):
         ok = False
@@ -331,21 +329,19 @@ def place_on_path(
             win = window(s, reach)
             rung = next((i for i, m in enumerate(ladder) if world.links(m, *win)), None)
             step = attempt // _ATTEMPTS
-            local = None if rung is None else ladder[min(rung + step, len(ladder) - 1)]
+            here = None
+            if rung is not None:
+                here = (ladder[rung], ladder[min(rung + step, len(ladder) - 1)], win)
             through = min(margin, ladder[min(step, len(ladder) - 1)])
             body = prims.band(*body_band).rasterize(x0, y0, PLACEMENT_RESOLUTION_M, w, h)
             room = world.with_cells(new_cells | body, passage_margin_m)
             if not room.joins(through, spec.start, spec.goal):
                 continue
-            todo = checks + ([(local, win)] if local is not None else [])
-            if not all(room.links(m, *wi) for m, wi in todo):
+            if not all(room.links(m, *wi) for _, m, wi in filter(None, (*about, here))):
                 continue
             placed.append(o)
             arcs.append(s)
-            roomy.append(margin if rung is None else ladder[rung])
-            wins.append(win if rung is not None else None)
-            if local is not None:
-                checks.append((local, win))
+            about.append(here)
             taken |= cells
             new_cells |= body
             ok = True
@@ -357,10 +353,11 @@ def place_on_path(
     # the margin each keeps in the end, with all of them placed
     final = world.with_cells(new_cells, passage_margin_m)
     margins = [
-        margin if wi is None else next((m for m in ladder if final.links(m, *wi)), 0.0)
-        for wi in wins
+        margin if a is None else next((m for m in ladder if final.links(m, *a[2])), 0.0)
+        for a in about
     ]
-    for o, s, m, r in zip(placed, arcs, margins, roomy, strict=True):
+    for o, s, m, a in zip(placed, arcs, margins, about, strict=True):
+        r = margin if a is None else a[0]
         if m < passage_margin_m:
             why = "the world is narrower there" if r == m else "no place in the way left more"
             notes.append(
