@@ -15,6 +15,19 @@ Unclaimed scan points form LiDAR-only tracks; camera objects with no point in th
 below or above the plane) form camera-only tracks, whose estimate is the camera's and whose
 sigma is the camera's.
 
+Association
+-----------
+A measurement joins the track nearest it in Mahalanobis distance,
+``(x_m - x)^T (R_xy + P + s^2 I)^-1 (x_m - x) < gate_chi2``, with ``R_xy`` its range-bearing
+covariance turned into the world frame and ``s`` (``CENTROID_SPREAD_M``) the spread of a
+surface centroid with the viewpoint. For a measurement of the camera alone the range sigma in
+``R_xy`` is the depth's error at the track's range, not at the measured one: the gate asks
+whether the camera could have seen that track where it put the object, and the depth's error
+grows with the true range. At the measured range a far object's sigma (0.6 m per metre for
+the trained depth) reaches back along its ray over every camera-only track in front of it:
+in hall-2 seed 44 a 9-point floor patch 3.9 m away took over the track of a low box 0.8 m
+away, whose base had just gone below the image, and the box's footprint went with it.
+
 Complementary fusion
 --------------------
 The camera's error is along its viewing rays (monocular depth errs in scale), so the whole
@@ -444,14 +457,30 @@ class HeterogeneousFusion:
         J = np.array([[math.cos(b), -r * math.sin(b)], [math.sin(b), r * math.cos(b)]])
         return J @ R @ J.T
 
-    def _associate(self, xy: np.ndarray, cov: np.ndarray, exclude: set[int]) -> _Track | None:
+    def _associate(
+        self,
+        xy: np.ndarray,
+        cov: np.ndarray,
+        exclude: set[int],
+        camera: tuple[np.ndarray, float, np.ndarray] | None = None,
+    ) -> _Track | None:
+        """The track nearest ``xy`` (covariance ``cov``) in Mahalanobis distance within the
+        gate, or None. ``camera = (origin, heading, z)`` marks a measurement of the camera
+        alone (range-bearing ``z`` from ``origin``): its range sigma in the gate is the depth's
+        at each track's own range, the error the camera makes if the object is that track
+        (see the module docstring, "Association")."""
         best, best_d = None, self.config.gate_chi2
         spread = np.eye(2) * CENTROID_SPREAD_M**2
         for t in self.tracks:
             if t.id in exclude:
                 continue
             d = xy - t.ekf.xy
-            S = cov + t.ekf.P + spread
+            c = cov
+            if camera is not None:
+                origin, heading, z = camera
+                R, _ = self._R_camera(float(np.hypot(*(t.ekf.xy - origin))))
+                c = self._rb_cov_to_xy(z, R, heading)
+            S = c + t.ekf.P + spread
             m = float(d @ np.linalg.solve(S, d))
             if m < best_d:
                 best, best_d = t, m
@@ -539,7 +568,9 @@ class HeterogeneousFusion:
                 else:
                     xy_m = c_xy
                     cov_m = self._rb_cov_to_xy(z_c, R_c, pose.theta)
-                track = self._associate(xy_m, cov_m, updated)
+                track = self._associate(
+                    xy_m, cov_m, updated, None if z_l is not None else (origin, pose.theta, z_c)
+                )
                 if track is None:
                     track = self._new_track(xy_m)
                 if z_l is not None:

@@ -145,3 +145,34 @@ def test_a_camera_object_the_map_explains_is_dropped_only_when_asked():
     # the camera sees something at 1.5 m in front of the mapped block: not the map's
     near = _object(_wall_cloud(1.5))
     assert len(dropped.update(0.2, Pose2D(0, 0, 0), scan, [near]).tracks) == 1
+
+
+def _low_box(x_m: float, y_m: float, half: float) -> np.ndarray:
+    g = np.arange(-half, half + 1e-9, 0.04)
+    xx, yy, zz = np.meshgrid(g, g, [0.04, 0.08])
+    return np.column_stack([xx.ravel() + x_m, yy.ravel() + y_m, zz.ravel()])
+
+
+def test_a_far_camera_object_does_not_take_over_a_near_camera_only_track():
+    # hall-2 seed 44: the camera-only track of a low box 0.8 m ahead, its base gone below
+    # the image, was taken over by a floor patch 3.9 m away on nearly the same bearing, and
+    # the box's footprint went with it; at the patch's range the depth's sigma (0.6 m per
+    # metre) reaches back over the box, at the box's own range it does not
+    lidar = LidarConfig(sigma_m=0.0)
+    fusion = HeterogeneousFusion(FusionConfig(), lidar, lambda r: 0.6 * r)
+    box = _object(_low_box(1.0, 0.0, 0.2))
+    for k in range(5):
+        (box_track,) = fusion.update(0.2 * k, Pose2D(0, 0, 0), None, [box]).tracks
+    assert box_track.camera_only
+    patch = _object(_low_box(3.9, 0.25, 0.06))
+    out = fusion.update(1.0, Pose2D(0, 0, 0), None, [patch])
+    assert len(out.tracks) == 2
+    kept = next(t for t in out.tracks if t.id == box_track.id)
+    assert np.array_equal(kept.cloud, box.cloud)
+    assert out.associations[0] != box_track.id
+    # the same box seen again joins its track, and so does the patch, seen nearer than it is
+    again = fusion.update(1.2, Pose2D(0, 0, 0), None, [box])
+    assert again.associations[0] == box_track.id
+    closer = _object(_low_box(2.4, 0.15, 0.06))
+    nearer = fusion.update(1.4, Pose2D(0, 0, 0), None, [closer])
+    assert nearer.associations[0] == out.associations[0]
