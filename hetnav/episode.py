@@ -73,6 +73,7 @@ from hetnav.errors import PlanningError
 from hetnav.faults import MOVE_ROBOT_CLEARANCE_M, PLACE_CLEARANCE_M, FaultInjector
 from hetnav.metrics import episode_figures, obstacle_localization_error
 from hetnav.types import OccupancyGrid, Pose2D
+from hetnav.worldgen.placement import PLACEMENT_RESOLUTION_M
 from hetnav.worldgen.spec import Obstacle, WorldSpec
 
 __all__ = [
@@ -115,6 +116,14 @@ CARVE_MARGIN_M = 0.10
 #: The price: a passage narrower than 2 (radius + padding) plus a cell's diagonal, about
 #: 0.67 m, is closed to them (new obstacles leave 1.0 m where the world has room) [m]
 FOOTPRINT_PADDING_M = 0.05
+#: the narrowest margin beyond the robot's radius that a new obstacle's placement may step
+#: down to where none in the way leaves more (``place_on_path``'s ``min_margin_m``): the
+#: planners' padding and one cell of the placement's grid. At the padding alone (0.60 m
+#: passages in willow-0) the map's walls and the costmap's cells leave the planners no room:
+#: in willow-0 seed 55 even ``oracle`` found no path past an overhang placed so (the ground
+#: truth left 0.00 m to spare), and ``fusion`` failed seed 95 so. Where the world itself is
+#: narrower, an obstacle keeps what the world leaves [m]
+PLACEMENT_MIN_MARGIN_M = FOOTPRINT_PADDING_M + PLACEMENT_RESOLUTION_M
 #: a cloud the scan measured keeps no point farther than this behind its farthest scan
 #: point (:func:`hetnav.fusion.fuser.trim_behind`; the library's deepest obstacle, a table
 #: seen end on, is about 1.3 m, and the scan often sees its far legs as well) [m]
@@ -907,6 +916,7 @@ def run_episode(
             body_band=body,
             lateral_max_m=cfg.lateral_max_m,
             min_gap_m=cfg.min_gap_m,
+            min_margin_m=PLACEMENT_MIN_MARGIN_M,
             height_m=cfg.obstacle_height_m if cfg.obstacle_height_m > 0 else None,
             z_min_m=cfg.obstacle_z_min_m if cfg.obstacle_z_min_m >= 0 else None,
         )

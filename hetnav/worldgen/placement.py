@@ -18,8 +18,11 @@ alone links the path before it to the path after it; from start to goal, the wid
 which the world alone links them (a real building's narrowest door). Where no obstacle in
 the way can leave that much (a corridor too narrow for an obstacle within the robot's radius
 of its centre line and a 1 m gap beside it), the margin asked steps down a rung after every
-``_ATTEMPTS`` attempts. :attr:`Placement.margin_m` gives what each obstacle keeps in the
-end, and ``notes`` names each obstacle kept narrower than asked, and why. (Until stop 33 the
+``_ATTEMPTS`` attempts, down to ``min_margin_m`` and no further (the episode's floor is its
+planners' padding and a cell: a narrower passage, which the world does not have there, no
+planner of the stack takes; a kind that fits nowhere with it is left out).
+:attr:`Placement.margin_m` gives what each obstacle keeps in the end, and ``notes`` names
+each obstacle kept narrower than asked, and why. (Until stop 33 the
 margin of the narrowest passage anywhere from start to goal applied everywhere: in
 ``willow-0``, a start 0.35 m from a wall left every new obstacle, 20 m on in a 1.5 m
 corridor, only the planner's own clearance.)
@@ -232,6 +235,7 @@ def place_on_path(
     lateral_max_m: float = 0.6,
     min_gap_m: float = 2.5,
     passage_margin_m: float = 0.25,
+    min_margin_m: float = 0.0,
     colour: tuple[float, float, float] | None = None,
     height_m: float | None = None,
     z_min_m: float | None = None,
@@ -242,6 +246,11 @@ def place_on_path(
     goal; it is cut into one slot per obstacle and each is aimed at a uniform arc length in
     its slot, so consecutive obstacles are about a slot apart. A kind that fits nowhere
     after its attempts is left out and named in ``notes``.
+
+    ``min_margin_m`` is the narrowest margin the placement may step down to where no
+    obstacle in the way leaves more (the episode's: its planner's footprint padding and a
+    cell, :data:`hetnav.episode.PLACEMENT_MIN_MARGIN_M`); where the world alone is
+    narrower, an obstacle keeps what the world leaves.
 
     ``height_m`` / ``z_min_m`` fix every obstacle's vertical extent (the height stress
     sweep); the sizes are still drawn, so a seed makes the same draws whatever the heights
@@ -271,7 +280,17 @@ def place_on_path(
     grid = _grid(spec)
     dense_cells = grid.world_to_cell(dense)
     inside = (dense_cells >= 0).all(axis=1) & (dense_cells < [w, h]).all(axis=1)
+    if not 0.0 <= min_margin_m <= passage_margin_m:
+        raise ValueError("min_margin_m: must lie in [0, passage_margin_m]")
     ladder = tuple(m for m in (passage_margin_m, 0.15, 0.05, 0.0) if m <= passage_margin_m)
+    # what is reported: the ladder's rungs and the floor the margin asked stops at
+    rungs = tuple(sorted({*ladder, min_margin_m}, reverse=True))
+
+    def asked(world_m: float, m: float) -> float:
+        """Margin ``m`` of the ladder, asked where the world alone leaves ``world_m``: never
+        below the floor, unless the world itself is narrower."""
+        return max(m, min(world_m, min_margin_m))
+
     world = _Room(
         clearance_m(_occupied(spec, (), body_band), PLACEMENT_RESOLUTION_M), robot_radius_m, grid
     )
@@ -331,8 +350,12 @@ def place_on_path(
             step = attempt // _ATTEMPTS
             here = None
             if rung is not None:
-                here = (ladder[rung], ladder[min(rung + step, len(ladder) - 1)], win)
-            through = min(margin, ladder[min(step, len(ladder) - 1)])
+                here = (
+                    ladder[rung],
+                    asked(ladder[rung], ladder[min(rung + step, len(ladder) - 1)]),
+                    win,
+                )
+            through = min(margin, asked(margin, ladder[min(step, len(ladder) - 1)]))
             body = prims.band(*body_band).rasterize(x0, y0, PLACEMENT_RESOLUTION_M, w, h)
             room = world.with_cells(new_cells | body, passage_margin_m)
             if not room.joins(through, spec.start, spec.goal):
@@ -347,13 +370,15 @@ def place_on_path(
             ok = True
             break
         if not ok:
+            keep = f", keeping passages {2 * (robot_radius_m + min_margin_m):.2f} m wide"
             notes.append(
                 f"{kind}: no free place near the path in {_ATTEMPTS * len(ladder)} attempts"
+                + (keep if min_margin_m > 0 else "")
             )
     # the margin each keeps in the end, with all of them placed
     final = world.with_cells(new_cells, passage_margin_m)
     margins = [
-        margin if a is None else next((m for m in ladder if final.links(m, *a[2])), 0.0)
+        margin if a is None else next((m for m in rungs if final.links(m, *a[2])), 0.0)
         for a in about
     ]
     for o, s, m, a in zip(placed, arcs, margins, about, strict=True):

@@ -162,3 +162,25 @@ def test_a_corridor_too_narrow_for_the_margin_keeps_what_an_obstacle_in_the_way_
     assert sum("passage kept" in n and "no place in the way left more" in n for n in pl.notes) == 2
     tightest = min(pl.margin_m)
     assert ground_truth_path(spec, pl.obstacles, 0.25 + tightest, band) is not None
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_margin_asked_steps_down_no_further_than_its_floor(seed):
+    # 1.2 m wide: an obstacle in the way leaves at most about 0.8 m beside it. Without a
+    # floor the margin steps down to 0.05 m or none (a passage the width of the robot's
+    # bare footprint, which no planner with a padding takes); with the floor at 0.10 m each
+    # obstacle keeps a 0.70 m passage, or is left out and named
+    spec = _hall(1.2)
+    band = (0.0, 0.6)
+    path = ground_truth_path(spec, (), 0.25, band)
+    assert path is not None
+    kinds = ["box", "person"]
+    free = place_on_path(spec, path.points, kinds, np.random.default_rng(seed))
+    assert min(free.margin_m) < 0.10
+    pl = place_on_path(spec, path.points, kinds, np.random.default_rng(seed), min_margin_m=0.10)
+    assert pl.obstacles and all(m >= 0.10 for m in pl.margin_m)
+    left_out = [n for n in pl.notes if "attempts, keeping passages 0.70 m wide" in n]
+    assert len(left_out) == len(kinds) - len(pl.obstacles)
+    assert ground_truth_path(spec, pl.obstacles, 0.25 + 0.10, band) is not None
+    with pytest.raises(ValueError, match="min_margin_m"):
+        place_on_path(spec, path.points, kinds, np.random.default_rng(seed), min_margin_m=0.3)
