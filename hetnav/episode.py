@@ -121,8 +121,8 @@ FOOTPRINT_PADDING_M = 0.05
 #: planners' padding and one cell of the placement's grid. At the padding alone (0.60 m
 #: passages in willow-0) the map's walls and the costmap's cells leave the planners no room:
 #: in willow-0 seed 55 even ``oracle`` found no path past an overhang placed so (the ground
-#: truth left 0.00 m to spare), and ``fusion`` failed seed 95 so. Where the world itself is
-#: narrower, an obstacle keeps what the world leaves [m]
+#: truth left 0.00 m to spare). Where the world itself is narrower, an obstacle keeps what
+#: the world leaves [m]
 PLACEMENT_MIN_MARGIN_M = FOOTPRINT_PADDING_M + PLACEMENT_RESOLUTION_M
 #: a cloud the scan measured keeps no point farther than this behind its farthest scan
 #: point (:func:`hetnav.fusion.fuser.trim_behind`; the library's deepest obstacle, a table

@@ -457,30 +457,33 @@ class HeterogeneousFusion:
         J = np.array([[math.cos(b), -r * math.sin(b)], [math.sin(b), r * math.cos(b)]])
         return J @ R @ J.T
 
+    def _camera_gate_cov(
+        self, z: np.ndarray, origin: np.ndarray, heading: float
+    ) -> Callable[[np.ndarray], np.ndarray]:
+        """The world-frame covariance of the camera's range-bearing ``z`` (from ``origin``)
+        in the gate, as a function of a track's position: its range sigma is the depth's at
+        that track's range, the error the camera makes if the object is that track (module
+        docstring, "Association")."""
+        return lambda xy: self._rb_cov_to_xy(
+            z, self._R_camera(float(np.hypot(*(xy - origin))))[0], heading
+        )
+
     def _associate(
         self,
         xy: np.ndarray,
-        cov: np.ndarray,
+        cov: np.ndarray | Callable[[np.ndarray], np.ndarray],
         exclude: set[int],
-        camera: tuple[np.ndarray, float, np.ndarray] | None = None,
     ) -> _Track | None:
-        """The track nearest ``xy`` (covariance ``cov``) in Mahalanobis distance within the
-        gate, or None. ``camera = (origin, heading, z)`` marks a measurement of the camera
-        alone (range-bearing ``z`` from ``origin``): its range sigma in the gate is the depth's
-        at each track's own range, the error the camera makes if the object is that track
-        (see the module docstring, "Association")."""
+        """The track nearest ``xy`` in Mahalanobis distance within the gate, or None.
+        ``cov``: the measurement's covariance, or a function of a track's position that gives
+        it (:meth:`_camera_gate_cov`)."""
         best, best_d = None, self.config.gate_chi2
         spread = np.eye(2) * CENTROID_SPREAD_M**2
         for t in self.tracks:
             if t.id in exclude:
                 continue
             d = xy - t.ekf.xy
-            c = cov
-            if camera is not None:
-                origin, heading, z = camera
-                R, _ = self._R_camera(float(np.hypot(*(t.ekf.xy - origin))))
-                c = self._rb_cov_to_xy(z, R, heading)
-            S = c + t.ekf.P + spread
+            S = (cov(t.ekf.xy) if callable(cov) else cov) + t.ekf.P + spread
             m = float(d @ np.linalg.solve(S, d))
             if m < best_d:
                 best, best_d = t, m
@@ -567,10 +570,8 @@ class HeterogeneousFusion:
                     cov_m = self._rb_cov_to_xy(z_l, R_l, pose.theta)
                 else:
                     xy_m = c_xy
-                    cov_m = self._rb_cov_to_xy(z_c, R_c, pose.theta)
-                track = self._associate(
-                    xy_m, cov_m, updated, None if z_l is not None else (origin, pose.theta, z_c)
-                )
+                    cov_m = self._camera_gate_cov(z_c, origin, pose.theta)
+                track = self._associate(xy_m, cov_m, updated)
                 if track is None:
                     track = self._new_track(xy_m)
                 if z_l is not None:

@@ -370,11 +370,10 @@ def place_on_path(
             ok = True
             break
         if not ok:
-            keep = f", keeping passages {2 * (robot_radius_m + min_margin_m):.2f} m wide"
-            notes.append(
-                f"{kind}: no free place near the path in {_ATTEMPTS * len(ladder)} attempts"
-                + (keep if min_margin_m > 0 else "")
-            )
+            note = f"{kind}: no free place near the path in {_ATTEMPTS * len(ladder)} attempts"
+            if min_margin_m > 0:
+                note += f", keeping passages {2 * (robot_radius_m + min_margin_m):.2f} m wide"
+            notes.append(note)
     # the margin each keeps in the end, with all of them placed
     final = world.with_cells(new_cells, passage_margin_m)
     margins = [
