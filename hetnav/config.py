@@ -619,11 +619,19 @@ class DepthTrainConfig:
     # (off: half again the time per step, which the 90-minute budget cannot afford)
     full_res: bool = False
     # Depth Hints (Watson et al. 2019): semi-global matching of the training pairs as a proxy.
-    # Off: measured here it cut the wall-dominated abs rel by a third (0.295 to 0.195) but
-    # doubled the error on the untextured obstacles that fusion uses (0.29 to 0.57 m at 1 m;
-    # assets/depth/MODEL_CARD.md)
+    # Off by default: trained from scratch with hints everywhere, it cut the wall-dominated abs
+    # rel by a third (0.295 to 0.195) but doubled the error on the untextured obstacles that
+    # fusion uses (0.29 to 0.57 m at 1 m). The shipped weights are the default run's,
+    # fine-tuned with hints within 0.8 m (``hint_near_m``; assets/depth/MODEL_CARD.md)
     depth_hints: bool = False
     hint_weight: float = 1.0
+    # with ``depth_hints``: a hint is offered only where the matcher puts the surface within
+    # this range (its disparity at least ``f / W * b / hint_near_m``); 0: at every range.
+    # Near walls are where the photometric loss fails (a plain wall at 0.3 m is 51 px
+    # away), and what the matcher gives there is right (median error 0.6 % below 0.5 m on
+    # the test pairs); offered at every range, they left the obstacles that fusion uses
+    # almost as they were (MODEL_CARD.md)
+    hint_near_m: float = 0.0
     # Stage 2, "distil": a copy of the stereo-trained net (the teacher, frozen) learns to give
     # in one pass what the teacher gives with Monodepth's mirrored post-processing (two
     # passes, the image and its mirror): target the teacher's blended left disparity at each
@@ -634,8 +642,9 @@ class DepthTrainConfig:
     # faster, three collisions in 120 closed-loop episodes against none (MODEL_CARD.md)
     distil_steps: int = 0
     distil_lr: float = 1e-4
-    # ``--stage distil``: the stereo-trained weights to start from ("": the run folder's
-    # depth_stereo.pt)
+    # weights the run starts from ("": stage 1 from a fresh net, stage 2 from the run
+    # folder's depth_stereo.pt): stage 1 fine-tunes them (the batches are drawn apart from a
+    # fresh run's); ``--stage distil`` distils them
     init: str = ""
     colour_jitter: float = 0.2  # brightness/contrast/per-channel gain, the same on both views
     hflip: bool = True  # swap and mirror the pair (Godard's flip augmentation)
@@ -653,6 +662,7 @@ class DepthTrainConfig:
                 raise ValueError(f"{f}: must be >= 1, got {getattr(self, f)}")
         _nonneg("distil_steps", self.distil_steps)
         _positive("distil_lr", self.distil_lr)
+        _nonneg("hint_near_m", self.hint_near_m)
         if not 1 <= self.scales <= 4:
             raise ValueError(f"scales: must be in [1, 4], got {self.scales}")
         _positive("lr", self.lr)

@@ -315,7 +315,9 @@ def _train_depth_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--init",
         metavar="FILE",
-        help="--stage distil: the stereo-trained weights to distil (e.g. a depth_stereo.pt)",
+        help="weights to start from: stage 1 fine-tunes them (e.g. the shipped "
+        "hetnav/assets/depth/monodepth.pt); --stage distil distils them (e.g. a "
+        "depth_stereo.pt)",
     )
 
 

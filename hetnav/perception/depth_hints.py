@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sgbm_disparity", "stereo_hints"]
+__all__ = ["near_hints", "sgbm_disparity", "stereo_hints"]
 
 BLOCK = 5
 
@@ -66,4 +66,19 @@ def stereo_hints(
             out[i, 1] = mirrored[:, ::-1]
     finally:
         cv2.setNumThreads(threads)
+    return out
+
+
+def near_hints(
+    hints: np.ndarray, focal_ratio: float, baseline_m: float, near_m: float
+) -> np.ndarray:
+    """``hints`` (fractions of width, NaN where none) with NaN wherever the matcher puts the
+    surface farther than ``near_m`` (its disparity below ``focal_ratio * baseline_m /
+    near_m``, ``focal_ratio`` the focal length over the image width); ``near_m`` 0 keeps
+    every hint. Returns a new array."""
+    if near_m <= 0:
+        return hints.copy()
+    d_min = focal_ratio * baseline_m / near_m
+    out = hints.copy()
+    out[~(out >= d_min)] = np.nan
     return out

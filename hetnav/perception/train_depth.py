@@ -7,7 +7,9 @@ offers each pixel the answer of a semi-global matcher run on the same pair
 (:mod:`hetnav.perception.depth_hints`, Watson et al. 2019), used only where that answer
 explains the pair better: the net then learns the large disparities of walls within a metre,
 which the photometric loss alone does not find from its small starting disparity, but
-measured here it left the untextured obstacles worse (``assets/depth/MODEL_CARD.md``).
+offered everywhere it left the untextured obstacles worse; ``hint_near_m`` offers them near
+the camera only, and the shipped weights are the default run fine-tuned that way
+(``init``; ``assets/depth/MODEL_CARD.md``).
 Ground-truth depth is never loaded here: the data
 is read with :func:`~hetnav.perception.stereo_data.load_stereo` without ``truth``. Only after
 training does :func:`hetnav.perception.depth.calibrate` fit the disparity-to-depth conversion
@@ -60,6 +62,7 @@ __all__ = ["DepthTrainData", "DepthTrainSummary", "build_net", "train_depth"]
 
 _KEY = 3  # generator key of the depth training (the segmentation stages use 1 and 2)
 _DISTIL_KEY = 4  # and of its distillation stage
+_FINETUNE_KEY = 5  # and of stage 1 fine-tuning given weights (``init``)
 VAL_PAIRS = 48
 _LOG_PARTS = ("total", "appearance", "smooth", "lr", "hint")
 
@@ -213,6 +216,8 @@ class DepthTrainSummary:
     #: stage 1's weights: written by this run, or (``init``) the ones it started from
     stereo_weights: str = ""
     init: bool = False
+    #: stage 1 fine-tuned given weights: the record of them (``_start_weights``)
+    fine_tuned: dict[str, Any] | None = None
 
     def lines(self) -> list[str]:
         c = self.calibration
@@ -228,6 +233,11 @@ class DepthTrainSummary:
                 f"{self.val.get('val_total', float('nan')):.4f})"
             ]
         else:
+            if self.fine_tuned:
+                head += (
+                    f"fine-tuned from {self.fine_tuned['file']} (sha256 "
+                    f"{self.fine_tuned['sha256'][:16]}, {self.fine_tuned['steps']} steps): "
+                )
             out = [
                 f"{head}{self.steps} steps in {self.time_s / 60:.1f} min ({prec}, load average "
                 f"{self.load_avg[0]:.1f} -> {self.load_avg[1]:.1f}), final loss "
@@ -273,16 +283,23 @@ def train_net(
     *,
     resume: bool = False,
     progress: bool = True,
+    start: dict[str, Any] | None = None,
 ) -> tuple[MonodepthNet, DepthTrainSummary, dict[str, Any]]:
     """Train for ``cfg.steps``, writing ``depth_last.pt`` every ``checkpoint_every`` steps
     and ``depth_log.csv`` at the end; returns the net (eval mode), the summary and the
-    options."""
+    options. ``start``: a weights file's contents (``cfg.init``'s) to fine-tune instead of a
+    fresh net; its batches are keyed apart from a fresh run's."""
     from tqdm import tqdm
+
+    from hetnav.perception.model_io import load_state
 
     torch.manual_seed(cfg.seed * 1000 + _KEY)
     model = build_net(cfg.model)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     options = _options(cfg, data)
+    if start is not None:
+        load_state(model, start["state_dict"], cfg.init)
+        options["init_sha256"] = start["sha256"]
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     out.mkdir(parents=True, exist_ok=True)
     last = out / "depth_last.pt"
     step, elapsed, log = resume_state(last, model, opt, options, resume)
@@ -294,7 +311,14 @@ def train_net(
         from hetnav.perception.depth_hints import stereo_hints
 
         hints = stereo_hints(data.left, data.right, cfg.model.max_disparity, progress=progress)
-    batches = _Batches(data, cfg, hints)
+        if cfg.hint_near_m > 0:
+            from hetnav.perception.depth_hints import near_hints
+
+            focal_ratio = float(data.camera["focal_px_input"]) / data.input_size[0]
+            hints = near_hints(
+                hints, focal_ratio, float(data.camera["baseline_m"]), cfg.hint_near_m
+            )
+    batches = _Batches(data, cfg, hints, key=_KEY if start is None else _FINETUNE_KEY)
     load0 = os.getloadavg()[0]
     bar = tqdm(total=cfg.steps, initial=step, desc="train depth", unit="step", disable=not progress)
     t_start = time.perf_counter() - elapsed
@@ -461,6 +485,31 @@ _TEACHER_KEYS = (
 )
 
 
+def _start_weights(path: Path, cfg: DepthTrainConfig) -> dict[str, Any]:
+    """The weights file ``path`` that stage 1 fine-tunes: its state dict, SHA-256 and the
+    record the new weights keep of it (file name, hash, its own training steps and any
+    earlier fine-tuning). Its architecture must be this run's ``[model]``."""
+    from hetnav.perception.depth import _REQUIRED, FORMAT, FORMAT_VERSION
+    from hetnav.perception.model_io import load_blob
+
+    blob = load_blob(path, FORMAT, FORMAT_VERSION, _REQUIRED)
+    try:
+        same = DepthModelConfig(**blob["model_config"]) == cfg.model
+    except (TypeError, ValueError):
+        same = False
+    if not same:
+        raise UsageError(f"{path}: --init weights are not of this run's [model] architecture")
+    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    record = {
+        "file": path.name,
+        "sha256": sha,
+        "steps": int(blob.get("steps", 0)),
+        "train_time_s": float(blob.get("train_time_s", 0.0)),
+        "init": blob.get("init"),
+    }
+    return {"state_dict": blob["state_dict"], "sha256": sha, "record": record}
+
+
 def train_depth(
     data_dir: str | Path,
     out_dir: str | Path,
@@ -492,8 +541,6 @@ def train_depth(
     cfg = cfg or DepthTrainConfig()
     if stage not in ("both", "stereo", "distil"):
         raise UsageError(f"--stage must be both, stereo or distil, got {stage!r}")
-    if cfg.init and stage != "distil":
-        raise UsageError(f"--init {cfg.init}: only with --stage distil")
     if stage == "distil" and cfg.distil_steps == 0:
         raise UsageError("--stage distil: distil_steps is 0 (the default); give --distil-steps N")
     out = Path(out_dir)
@@ -508,6 +555,9 @@ def train_depth(
     tblob = None  # the teacher's weights: given (read here, before the data loads) or stage 1's
     if stage == "distil":
         tblob = load_blob(teacher_path, FORMAT, FORMAT_VERSION, _REQUIRED)
+    start = None  # the weights stage 1 fine-tunes (read here, before the data loads)
+    if cfg.init and stage != "distil":
+        start = _start_weights(Path(cfg.init), cfg)
     torch.set_num_threads(cfg.threads)
     data = DepthTrainData.load(data_dir, progress=progress)
     (out / "options.json").write_text(
@@ -516,7 +566,9 @@ def train_depth(
     path = out / "depth.pt"
     summary: DepthTrainSummary | None = None
     if stage in ("both", "stereo"):
-        model, summary, options = train_net(data, cfg, out, resume=resume, progress=progress)
+        model, summary, options = train_net(
+            data, cfg, out, resume=resume, progress=progress, start=start
+        )
         meta = {
             **options,
             "steps": cfg.steps,
@@ -526,6 +578,9 @@ def train_depth(
             "macs_256x128": summary.macs_256x128,
             "bf16_autocast": summary.bf16,
         }
+        if start is not None:
+            meta["init"] = start["record"]
+            summary.fine_tuned = start["record"]
         blob = save_depth_model(stereo_path, model, cfg.model, meta)
         calib = calibrate(blob, data_dir, str(stereo_path), progress=progress)
         save_depth_model(stereo_path, model, cfg.model, {**meta, **calib})

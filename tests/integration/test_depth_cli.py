@@ -84,8 +84,30 @@ def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, cli)
     )
     rc, _, err = cli(*argv2, "--stage", "distil", "--init", str(tmp_path / "nope.pt"))
     assert rc == 2 and "nope.pt: model weights not found" in err and err.count("\n") == 1
-    rc, _, err = cli(*argv2, "--init", str(out / "depth_stereo.pt"))
-    assert rc == 2 and "only with --stage distil" in err and err.count("\n") == 1
+    # stage 1 fine-tunes given weights: with no step they come back as they were, and the
+    # new weights name the ones they started from
+    import hashlib
+
+    import torch
+
+    parent = out / "depth_stereo.pt"
+    tuned = tmp_path / "tuned"
+    argv3 = [*argv[:4], "--out", str(tuned), "--config", str(toml), "--no-progress"]
+    rc, text, _ = cli(*argv3, "--stage", "stereo", "--steps", "0", "--init", str(parent))
+    assert rc == 0 and "fine-tuned from depth_stereo.pt" in text
+    got = DepthModel.load(tuned / "depth.pt", fuse=False).model.state_dict()
+    want = DepthModel.load(parent, fuse=False).model.state_dict()
+    assert all(torch.equal(got[k], want[k]) for k in want)
+    init = DepthModel.load(tuned / "depth.pt").checkpoint_meta["init"]
+    assert init["sha256"] == hashlib.sha256(parent.read_bytes()).hexdigest()
+    assert init["file"] == "depth_stereo.pt" and init["steps"] == 2
+    other = tmp_path / "other.toml"
+    other.write_text(toml.read_text().replace("[4, 8, 8, 8, 8]", "[4, 8, 8, 8, 4]"))
+    rc, _, err = cli(
+        *argv[:4], "--out", str(tmp_path / "x"), "--config", str(other), "--init", str(parent)
+    )
+    assert rc == 2 and "not of this run's [model] architecture" in err
+    assert err.count("\n") == 1
     rc, _, err = cli(*argv2, "--stage", "distil", "--distil-steps", "0")
     assert rc == 2 and "give --distil-steps N" in err and err.count("\n") == 1
 

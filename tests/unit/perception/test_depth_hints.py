@@ -9,7 +9,7 @@ import torch
 
 from hetnav.config import DepthModelConfig, DepthTrainConfig
 from hetnav.perception.depth import DepthModel, blend_mirrored, save_depth_model
-from hetnav.perception.depth_hints import sgbm_disparity, stereo_hints
+from hetnav.perception.depth_hints import near_hints, sgbm_disparity, stereo_hints
 from hetnav.perception.depth_losses import hint_masks, monodepth_loss, warp_horizontal
 from hetnav.perception.nets import MonodepthNet
 
@@ -39,6 +39,19 @@ def test_semi_global_matching_finds_a_large_known_disparity():
     assert valid[:, 48 + 4 : -4].mean() > 0.8
     assert np.median(d[valid]) * w == pytest.approx(k, abs=0.5)
     assert np.all(d[valid] > 0)
+
+
+def test_near_hints_keep_only_what_the_matcher_puts_within_the_range():
+    # focal length half the width, baseline 0.12 m: disparity 0.06 / z
+    z = np.array([[0.3, 0.5, 0.79, 0.81, 2.0, np.nan]], np.float32)
+    hints = np.where(np.isfinite(z), 0.06 / z, np.nan).astype(np.float16)
+    near = near_hints(hints, 0.5, 0.12, 0.8)
+    assert near.dtype == hints.dtype and near is not hints
+    assert np.array_equal(np.isfinite(near), [[True, True, True, False, False, False]])
+    assert np.array_equal(near[:, :3], hints[:, :3])
+    assert np.isnan(hints[0, -1]) and np.isfinite(hints[0, 3])  # the input is untouched
+    every = near_hints(hints, 0.5, 0.12, 0.0)
+    assert np.array_equal(every, hints, equal_nan=True)
 
 
 def test_hints_of_the_right_view_are_the_mirrored_match():
