@@ -24,9 +24,10 @@ surface centroid with the viewpoint. For a measurement of the camera alone the r
 ``R_xy`` is the depth's error at the track's range, not at the measured one: the gate asks
 whether the camera could have seen that track where it put the object, and the depth's error
 grows with the true range. At the measured range a far object's sigma (0.6 m per metre for
-the trained depth) reaches back along its ray over every camera-only track in front of it:
-in hall-2 seed 44 a 9-point floor patch 3.9 m away took over the track of a low box 0.8 m
-away, whose base had just gone below the image, and the box's footprint went with it.
+the stop-15 depth weights, 0.4 m for stop 35's) reaches back along its ray over every
+camera-only track in front of it: in hall-2 seed 44 a 9-point floor patch 3.9 m away took
+over the track of a low box 0.8 m away, whose base had just gone below the image, and the
+box's footprint went with it.
 
 Complementary fusion
 --------------------

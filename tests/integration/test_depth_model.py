@@ -91,8 +91,8 @@ def test_shipped_weights_are_small_and_carry_their_provenance(model):
 @pytestmark_shipped
 @pytest.mark.xfail(
     strict=True,
-    reason="the shipped model misses the target: abs rel 0.184, delta1 0.873 on these pairs "
-    "(test split: 0.295, 0.852); see hetnav/assets/depth/MODEL_CARD.md",
+    reason="the shipped model misses the target: abs rel 0.105, delta1 0.890 on these pairs "
+    "(test split: 0.140, 0.860); see hetnav/assets/depth/MODEL_CARD.md",
 )
 def test_shipped_weights_reach_the_accuracy_target_on_a_fixed_test_set(model, fixed_test_set):
     left, depth, labels = fixed_test_set
@@ -106,15 +106,15 @@ def test_shipped_weights_reach_the_accuracy_target_on_a_fixed_test_set(model, fi
 @pytestmark_shipped
 def test_shipped_weights_hold_their_measured_accuracy(model, fixed_test_set):
     """The regression gate while the target is missed: what the shipped weights measure on
-    these pairs (abs rel 0.184, delta1 0.873, obstacle error at 1 m 0.255 m), with a little
+    these pairs (abs rel 0.105, delta1 0.890, obstacle error at 1 m 0.167 m), with a little
     room, so a worse retrain (or calibration) fails."""
     left, depth, labels = fixed_test_set
     f = evaluate(model, left, depth, labels, conversions=(model.conversion,))[
         model.conversion
     ].figures()
-    assert f["abs_rel"] <= 0.20, f
-    assert f["delta1"] >= 0.86, f
-    assert f["obstacle_mae_1m"] <= 0.28, f
+    assert f["abs_rel"] <= 0.12, f
+    assert f["delta1"] >= 0.875, f
+    assert f["obstacle_mae_1m"] <= 0.19, f
 
 
 @pytestmark_shipped

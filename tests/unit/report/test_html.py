@@ -140,7 +140,7 @@ def test_fusion_heights_and_model_cards(report):
     # the model cards' metric tables
     assert "99.01 %" in html and "obstacle" in html  # segmentation precision (road)
     assert "0.5-1.0" in html and "980922" in html  # depth error versus distance
-    assert "<li>Large disparities are rarely learned." in html  # a list in the depth card
+    assert "<li>Out-of-distribution split:" in html  # a list in the depth card
 
 
 def test_episode_pages(report, parse_html):
