@@ -19,7 +19,11 @@ changes. The floor ``lookahead_min_m`` bounds what it can do: at 0.05 m a right-
 is still cut by 0.11 m instead of 0.15 m, and the left turn of
 ``tests/unit/control/test_pure_pursuit.py`` by 0.08 m instead of 0.13 m.
 
-It is off by default: no sample of episodes has measured it on its own. In corridor-3 fusion
+It is off by default. Stop 35 measured it at 0.10 m on the 120 closed-loop episodes of
+``hetnav eval episodes --configs fusion``: 111/120 with 4 collisions (two wall hits caused by
+the localization, a mapped box, a slab) against 114/120 with 1 collision without it,
+although it turned the three corner cuts it was tried on into successes
+(corridor-3 fusion seeds 1 and 2 at 256x128, hall-0 fusion seed 59). In corridor-3 fusion
 seed 2 at 256x128 with the floor contact on, the plain look-ahead cut a left turn by 0.17 m
 and hit the wall corner the path passed with 5 cm to spare, and a tolerance of 0.05 or
 0.10 m succeeds; but at 0.05 m the global-localization episode office-3 oracle seed 1 (its
