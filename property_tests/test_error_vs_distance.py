@@ -80,7 +80,7 @@ def _measure(pl, stack: str, seed: int = 0) -> dict:
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="issue 7: the shipped Monodepth's error is erratic, not growing with "
-                "distance over these placements (test split abs rel 0.295; see its model card)",
+                "distance over these placements (test split abs rel 0.140; see its model card)",
             ),
         ),
     ],
