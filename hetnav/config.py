@@ -615,8 +615,10 @@ class DepthTrainConfig:
     smooth_weight: float = 0.1
     lr_weight: float = 1.0
     scales: int = 4
-    # Monodepth2's multi-scale loss: every scale's disparity upsampled to the input size
-    # (off: half again the time per step, which the 90-minute budget cannot afford)
+    # Monodepth2's multi-scale loss: every scale's disparity upsampled to the input size.
+    # Off: half again the time per step, and as a 1500-step fine-tuning of the shipped
+    # weights (stop 36, with the hints within 0.8 m) it raised the obstacle error at 1 m
+    # from 0.22 to 0.27 m (at 1-1.5 m 0.29 to 0.40 m) for 0.002 of abs rel (MODEL_CARD.md)
     full_res: bool = False
     # Depth Hints (Watson et al. 2019): semi-global matching of the training pairs as a proxy.
     # Off by default: trained from scratch with hints everywhere, it cut the wall-dominated abs

@@ -120,8 +120,9 @@ def monodepth_loss(
     term is computed there. ``full_res=True`` (Monodepth2, Godard et al. 2019): each scale's
     disparity is upsampled (bilinear) to the input size and the appearance and left-right
     terms are computed at full resolution, so that the coarse scales are also driven by the
-    full-resolution image edges, which fills low-texture regions; the smoothness term stays
-    at the scale's own size, on the area-downsampled image.
+    full-resolution image edges, which Monodepth2 found fills low-texture regions (on our
+    plain obstacles a fine-tuning with it put them farther off: assets/depth/MODEL_CARD.md);
+    the smoothness term stays at the scale's own size, on the area-downsampled image.
 
     ``hints (N, 2, H, W)``: proxy disparities of both views from a classical stereo matcher
     (fractions of width, NaN where none), used as in Depth Hints (Watson et al. 2019): each
