@@ -768,23 +768,45 @@ def load_toml(path: str | Path, cls: type = SimConfig) -> Any:
 
 @dataclass(frozen=True)
 class DepthNoiseConfig:
-    """A calibrated stand-in for monocular depth: errors that grow with distance.
+    """A stand-in for monocular depth: errors that grow with distance.
 
-    Each obstacle's depth is scaled by ``1 + e``, ``e ~ N(0, rel_sigma(z))`` with
-    ``rel_sigma(z) = rel_sigma_0 + rel_sigma_per_m * z`` at the obstacle's median depth ``z``
-    (monocular depth errs mostly in scale, per object), then every pixel gets independent
-    relative noise ``pixel_rel_sigma``. The defaults follow the shape of the paper's Fig. 7
-    (error rising with distance) until a trained model's measured curve replaces them
-    (:meth:`hetnav.perception.depth_noise.DepthNoiseModel.from_error_bins`).
+    Each obstacle's depth is scaled by ``1 + bias_rel + e``, ``e ~ N(0, sigma(z) / z)`` with
+    ``sigma(z) = abs_sigma_m + rel_sigma_0 * z + rel_sigma_per_m * z**2`` [m] at the
+    obstacle's median depth ``z`` (monocular depth errs mostly in scale, per object). Its
+    shape is then bent by a smooth random field (Gaussian-filtered noise, filter sigma
+    ``shape_corr_frac`` of the image width) whose spread over the obstacle is
+    ``shape_abs_sigma_m + shape_rel_sigma * z`` [m], and every pixel gets independent relative
+    noise ``pixel_rel_sigma``. These defaults follow the shape of the paper's Fig. 7 (error
+    rising with distance, no bias, no shape error); the calibration of the shipped Monodepth
+    (``hetnav/assets/depth/noise_model.json``, ``hetnav train noise``,
+    :func:`hetnav.perception.depth_noise.calibrate_noise`) replaces them wherever hetnav runs
+    the noise model.
     """
 
     rel_sigma_0: float = 0.03
     rel_sigma_per_m: float = 0.015  # [1/m]
     pixel_rel_sigma: float = 0.01
+    abs_sigma_m: float = 0.0  # [m]
+    bias_rel: float = 0.0  # median relative scale error (> -1)
+    shape_abs_sigma_m: float = 0.0  # [m]
+    shape_rel_sigma: float = 0.0
+    shape_corr_frac: float = 0.03  # of the image width
 
     def __post_init__(self) -> None:
-        for f in ("rel_sigma_0", "rel_sigma_per_m", "pixel_rel_sigma"):
+        for f in (
+            "rel_sigma_0",
+            "rel_sigma_per_m",
+            "pixel_rel_sigma",
+            "abs_sigma_m",
+            "shape_abs_sigma_m",
+            "shape_rel_sigma",
+            "shape_corr_frac",
+        ):
             _nonneg(f, getattr(self, f))
+        if not (math.isfinite(self.bias_rel) and self.bias_rel > -1):
+            raise ValueError(f"bias_rel: must be > -1, got {self.bias_rel}")
+        if self.shape_corr_frac > 1:
+            raise ValueError(f"shape_corr_frac: must be at most 1, got {self.shape_corr_frac}")
 
 
 @dataclass(frozen=True)

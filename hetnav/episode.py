@@ -482,7 +482,7 @@ class _TrackerPerception(_Perception):
             elif cfg.depth == "noise_model":
                 from hetnav.perception.depth_noise import DepthNoiseModel
 
-                self.noise = DepthNoiseModel()
+                self.noise = DepthNoiseModel.load()  # calibrated to the shipped Monodepth
                 sigma = self.noise.sigma_m
                 stand_ins.append("depth: calibrated noise model on ground-truth depth")
             else:

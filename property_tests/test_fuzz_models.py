@@ -10,6 +10,7 @@ by a value of another type, NaN / inf, a huge number or a list of the wrong leng
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -153,3 +154,38 @@ def test_weights_of_the_other_kind(blobs, work):
         p = work / f"{which}-given-{other}.pt"
         torch.save(blobs[other], p)
         assert expect_user_error(lambda p=p, c=cls: c.load(p), ModelError, p, "not a")
+
+
+# -- the depth-noise calibration (JSON) --------------------------------------------------------
+def _noise_load_and_use(path: Path) -> None:
+    from hetnav.perception.depth_noise import DepthNoiseModel
+
+    m = DepthNoiseModel.load(path)
+    depth = np.full((8, 8), 2.0, np.float32)
+    out = m.apply(depth, np.zeros((8, 8), np.int64), np.random.default_rng(0))
+    assert out.shape == (8, 8) and np.isfinite(out).all()
+    assert math.isfinite(m.sigma_m(3.0))
+
+
+@given(st.data())
+def test_noise_calibration_fields(work, data):
+    from hetnav.perception.depth_noise import default_noise_path
+    from property_tests.fuzz_support import json_field_damage
+
+    doc = json.loads(default_noise_path().read_text())
+    text, key, typed = data.draw(json_field_damage(doc))
+    p = work / "noise.json"
+    p.write_text(text)
+    exc = expect_user_error(lambda: _noise_load_and_use(p), ModelError, p)
+    if exc is not None and typed and key in doc["config"]:
+        assert key in str(exc)
+
+
+@given(st.data())
+def test_noise_calibration_bytes(work, data):
+    from hetnav.perception.depth_noise import default_noise_path
+    from property_tests.fuzz_support import byte_damage
+
+    p = work / "noise-bytes.json"
+    p.write_bytes(data.draw(byte_damage(default_noise_path().read_bytes())))
+    expect_user_error(lambda: _noise_load_and_use(p), ModelError, p)

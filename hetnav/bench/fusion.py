@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> BenchResult:
         raise UsageError("--repeat must be >= 1 and --points >= 100")
     res = BenchResult("fusion")
     rng = np.random.default_rng(0)
-    noise = DepthNoiseModel()
+    noise = DepthNoiseModel.load()  # calibrated to the shipped Monodepth
     cfg = FusionConfig()
     with NavEnv(_scene()) as env:
         env.reset(seed=0)

@@ -245,7 +245,7 @@ def _depth_source(name: str):
     if name == "ground_truth":
         return (lambda fr, rng: fr.depth), (lambda r: 0.02)
     if name == "noise_model":
-        m = DepthNoiseModel()
+        m = DepthNoiseModel.load()  # calibrated to the shipped Monodepth
         return (lambda fr, rng: m.apply(fr.depth, fr.instances, rng)), m.sigma_m
     try:  # the trained Monodepth (perception issue); absent until it ships
         from hetnav.perception.depth import load_default_depth_model  # type: ignore

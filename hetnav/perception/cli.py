@@ -331,6 +331,110 @@ def _train_depth_run(args: argparse.Namespace) -> int:
     return _train_and_report(train_depth, data, args, cfg)
 
 
+_SPLITS = ("train", "val", "test", "ood")
+
+
+def _splits(text: str) -> tuple[str, ...]:
+    names = tuple(t.strip() for t in text.split(","))
+    bad = [n for n in names if n not in _SPLITS]
+    if bad or len(set(names)) != len(names):
+        raise UsageError(
+            f"--split: expected distinct splits among {', '.join(_SPLITS)}, comma-separated; "
+            f"got {text!r}"
+        )
+    return names
+
+
+def _train_noise_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--data",
+        metavar="DIR",
+        help=f"data set from 'hetnav data stereo' (default {STEREO_DATA.default_out}, "
+        "rendered there if absent; a DIR given here must hold one)",
+    )
+    p.add_argument("--weights", metavar="FILE", help="depth weights (default: the shipped ones)")
+    p.add_argument(
+        "--split",
+        default="val,test",
+        help="split(s) measured on, comma-separated and pooled (default val,test: the shipped "
+        "calibration's; neither trains the net)",
+    )
+    p.add_argument(
+        "--check",
+        default="ood",
+        choices=(*_SPLITS, "none"),
+        help="held-out split on which the fitted model is compared with the net (default "
+        "ood, where the data set has it; none: skip)",
+    )
+    p.add_argument(
+        "--min-pixels",
+        type=_pos_int,
+        default=50,
+        help="smallest obstacle region counted as an object, in the net's pixels (default 50)",
+    )
+    p.add_argument(
+        "--out",
+        default=str(DEFAULT_DEPTH_RUN / "noise_model.json"),
+        metavar="FILE",
+        help=f"calibration file (default {DEFAULT_DEPTH_RUN / 'noise_model.json'}; the shipped "
+        "one is hetnav/assets/depth/noise_model.json)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _train_noise_run(args: argparse.Namespace) -> int:
+    from hetnav.fileio import atomic_json, preflight
+    from hetnav.perception.depth_noise import calibrate_noise
+
+    splits = _splits(args.split)
+    preflight(Path(args.out))
+    if args.weights is not None:  # a bad file fails before any data set is rendered
+        from hetnav.perception.depth import DepthModel
+
+        DepthModel.load(args.weights)
+    data = _ensure_data(args, STEREO_DATA, "stereo")
+    calib = calibrate_noise(
+        args.weights,
+        data,
+        split=splits,
+        check_split=None if args.check == "none" else args.check,
+        min_pixels=args.min_pixels,
+        progress=not args.no_progress,
+    )
+    atomic_json(args.out, calib)
+    c = calib["config"]
+    print(
+        f"- {calib['objects']} objects in {calib['pairs']} {calib['split']} pairs of {data}, "
+        f"weights {calib['weights']['file']} ({calib['weights']['sha256'][:12]})"
+    )
+    print(
+        f"- scale error per object: bias {c['bias_rel']:+.4f}, spread sigma(z) = "
+        f"{c['abs_sigma_m']:.4f} + {c['rel_sigma_0']:.4f} z + {c['rel_sigma_per_m']:.4f} z^2 m"
+    )
+    print(
+        f"- shape error: spread {c['shape_abs_sigma_m']:.4f} + {c['shape_rel_sigma']:.4f} z m, "
+        f"correlated over {c['shape_corr_frac']:.4f} of the image width; independent pixel "
+        f"noise {c['pixel_rel_sigma']:.4f}"
+    )
+    tables = [(f"fitted on {calib['split']}", calib["bins"])]
+    if "check" in calib:
+        ch = calib["check"]
+        tables.append(
+            (f"held out: {ch['objects']} objects in {ch['pairs']} {ch['split']} pairs", ch["bins"])
+        )
+    for title, bins in tables:
+        print(f"\n{title}:\n")
+        print("| true depth [m] | objects | median scale error | MAE [m] | model MAE [m] |")
+        print("|---|---:|---:|---:|---:|")
+        for b in bins:
+            print(
+                f"| {b['lo_m']:.1f}-{b['hi_m']:.1f} | {b['n']} | {b['median_scale_err']:+.3f} "
+                f"| {b['mae_m']:.3f} | {b['model_mae_m']:.3f} |"
+            )
+    print(f"\nwrote {args.out}")
+    return 0
+
+
 #: ``hetnav data NAME``
 DATA_COMMANDS: dict[str, Command] = {
     "seg": SEG_DATA.command(
@@ -352,6 +456,11 @@ TRAIN_COMMANDS: dict[str, Command] = {
         "train the depth model self-supervised on stereo pairs, then fit its depth conversion",
         _train_depth_args,
         _train_depth_run,
+    ),
+    "noise": Command(
+        "fit the depth-noise model to the depth model's measured error on the stereo pairs",
+        _train_noise_args,
+        _train_noise_run,
     ),
 }
 

@@ -136,10 +136,42 @@ def test_train_then_eval_depth_from_the_command_line(tiny_stereo, tmp_path, cli)
     assert (tmp_path / "fig7.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_train_noise_calibrates_the_noise_model_to_the_weights(tiny_stereo, tmp_path, cli):
+    import hashlib
+
+    from hetnav.perception.depth import default_weights_path
+    from hetnav.perception.depth_noise import DepthNoiseModel, read_calibration
+
+    out = tmp_path / "n" / "noise.json"
+    argv = ["train", "noise", "--data", str(tiny_stereo), "--min-pixels", "20", "--no-progress"]
+    rc, text, _ = cli(*argv, "--out", str(out))
+    assert rc == 0 and "objects in 4 val+test pairs" in text and "| model MAE [m] |" in text
+    assert "held out: " in text and " in 1 ood pairs" in text
+    blob, cfg = read_calibration(out)
+    shipped = default_weights_path().read_bytes()
+    assert blob["weights"]["sha256"] == hashlib.sha256(shipped).hexdigest()
+    assert blob["pairs"] == 4 and blob["objects"] >= 3 and blob["resolution"] == [256, 128]
+    assert blob["check"]["split"] == "ood" and blob["check"]["pairs"] == 1
+    assert DepthNoiseModel(cfg).sigma_m(2.0) > 0
+    again = tmp_path / "again.json"
+    rc, _, _ = cli(*argv, "--out", str(again))
+    assert rc == 0 and again.read_bytes() == out.read_bytes()  # deterministic
+    rc, _, err = cli(*argv, "--out", str(again), "--min-pixels", "100000")
+    assert rc == 2 and "only 0 objects measured" in err and err.count("\n") == 1
+    assert again.read_bytes() == out.read_bytes()  # a failed run leaves the file as it was
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["eval", "depth", "--weights", "{tmp}/missing.pt"], "missing.pt: model weights not found"),
+        (
+            ["train", "noise", "--weights", "{tmp}/missing.pt"],
+            "missing.pt: model weights not found",
+        ),
+        (["train", "noise", "--data", "{tmp}/typo"], "typo: no stereo data set there"),
+        (["train", "noise", "--split", "val,nope"], "expected distinct splits among"),
+        (["train", "noise", "--out", "{tmp}/afile/n.json"], "afile: output folder is not writable"),
         (["data", "stereo", "--out", "{tmp}/afile"], "afile: --out exists and is not a folder"),
         (["data", "stereo", "--out", "{tmp}/full"], "holds no hetnav-stereo-dataset manifest"),
         (["train", "depth", "--data", "{tmp}/full"], "full: not a stereo data set"),
