@@ -70,8 +70,10 @@ __all__ = [
     "ObjectErrors",
     "calibrate_noise",
     "default_noise_path",
+    "error_table",
     "fit_noise",
     "object_errors",
+    "read_calibration",
 ]
 
 NOISE_FORMAT = "hetnav-depth-noise"
@@ -119,16 +121,18 @@ class DepthNoiseModel:
         return self.spread_m(z) / np.asarray(z, dtype=np.float64)
 
     def sigma_m(self, z: float) -> float:
-        """Root mean square error [m] of an object's range at depth ``z`` [m]: its bias and
-        its spread together (what a filter that takes the measurement as unbiased should
-        assume)."""
-        return float(math.hypot(self.config.bias_rel * z, float(self.spread_m(z))))
+        """Root mean square error [m] of a part of an object (the scan plane's slice of it)
+        at depth ``z`` [m]: its bias, its scale spread and its shape spread together (what a
+        filter that takes the measurement as unbiased should assume)."""
+        b = self.config.bias_rel * z
+        return float(math.hypot(b, float(self.spread_m(z)), float(self.shape_spread_m(z))))
 
     def apply(
         self, depth: np.ndarray, instances: np.ndarray, rng: np.random.Generator
     ) -> np.ndarray:
-        """Noisy copy of ``depth (H, W) float32``; each instance of ``instances (H, W)``
-        (values >= 0) gets one scale error, and every pixel its own relative noise."""
+        """Noisy copy of ``depth (H, W) float32``: each instance of ``instances (H, W)``
+        (values >= 0) gets one scale error (with the bias) and its smooth shape error, and
+        every pixel its own relative noise. Same ``rng`` state, same output."""
         c = self.config
         d = np.asarray(depth, dtype=np.float64)
         inst = np.asarray(instances)

@@ -87,11 +87,13 @@ def test_apply_has_the_configured_bias_and_spread_per_object():
     depth = np.full((8, 8), 3.0, np.float32)
     inst = np.zeros((8, 8), np.int64)
     rng = np.random.default_rng(0)
-    ranges = np.array([np.median(m.apply(depth, inst, rng)) for _ in range(4000)])
-    assert ranges.mean() - 3.0 == pytest.approx(KNOWN.bias_rel * 3.0, abs=0.03)
+    draws = np.stack([m.apply(depth, inst, rng) for _ in range(4000)])
+    ranges = np.median(draws.reshape(len(draws), -1), axis=1)  # the object's: no shape error
+    assert np.median(ranges) - 3.0 == pytest.approx(KNOWN.bias_rel * 3.0, abs=0.03)
     assert ranges.std() == pytest.approx(m.spread_m(3.0), rel=0.05)
-    rms = math.sqrt(np.mean((ranges - 3.0) ** 2))
-    assert m.sigma_m(3.0) == pytest.approx(rms, rel=0.05)  # bias and spread together
+    part = draws[:, 3, 4]  # one pixel's: bias, scale, shape and pixel noise together
+    rms = math.sqrt(np.mean((part - 3.0) ** 2))
+    assert m.sigma_m(3.0) == pytest.approx(rms, rel=0.05)
 
 
 def test_the_shape_field_is_smooth_and_has_the_configured_spread():
