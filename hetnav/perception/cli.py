@@ -198,10 +198,15 @@ def _train_config(args: argparse.Namespace, cls_name: str, over: dict):
     return dataclasses.replace(cfg, **over) if over else cfg
 
 
-def _ensure_data(args: argparse.Namespace, data_set: _DataSet, what: str) -> Path:
-    """``--data``; the default folder is rendered (train and val splits, default config) if
-    absent, a folder named on the command line must hold a data set (a typo must not start
-    an hour of rendering)."""
+def _ensure_data(
+    args: argparse.Namespace,
+    data_set: _DataSet,
+    what: str,
+    splits: tuple[str, ...] = ("train", "val"),
+) -> Path:
+    """``--data``; the default folder is rendered (``splits``, default config) if absent, a
+    folder named on the command line must hold a data set (a typo must not start an hour of
+    rendering)."""
     import importlib
 
     from hetnav.perception.datasets import build, default_workers
@@ -222,7 +227,7 @@ def _ensure_data(args: argparse.Namespace, data_set: _DataSet, what: str) -> Pat
             data,
             data_set.config_class()(),
             getattr(importlib.import_module(mod), name),
-            splits=("train", "val"),
+            splits=splits,
             workers=default_workers(),
             progress=not args.no_progress,
         )
@@ -392,7 +397,8 @@ def _train_noise_run(args: argparse.Namespace) -> int:
         from hetnav.perception.depth import DepthModel
 
         DepthModel.load(args.weights)
-    data = _ensure_data(args, STEREO_DATA, "stereo")
+    need = splits + ((args.check,) if args.check not in ("none", *splits) else ())
+    data = _ensure_data(args, STEREO_DATA, "stereo", need)
     calib = calibrate_noise(
         args.weights,
         data,
