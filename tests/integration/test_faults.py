@@ -99,7 +99,10 @@ def test_missing_camera_frames(map_cache):
     assert c["frames"] > 150
     assert 0.12 < c["dropped"] / c["frames"] < 0.28
     assert log.detected == 2
-    assert log.timings_ms["segmentation"]["calls"] == c["frames"] - c["dropped"]
+    # every frame that arrived is segmented, but for one that arrives with the step that
+    # reaches the goal: the loop ends there, before perceiving it
+    arrived = c["frames"] - c["dropped"]
+    assert log.timings_ms["segmentation"]["calls"] in (arrived, arrived - 1)
 
 
 def test_odometry_slip_bursts(map_cache):
