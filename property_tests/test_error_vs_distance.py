@@ -77,16 +77,27 @@ def _measure(pl, stack: str, seed: int = 0) -> dict:
     return measure(pl, source, segmentation=seg, seed=seed)
 
 
-@pytest.mark.parametrize("stack", list(STACKS))
-@settings(
-    max_examples=examples(0.06),
-    suppress_health_check=SLOW,
-    # an example is nine scenes: shrinking one would take longer than CI has; the failing
-    # batch prints every placement's command instead
-    phases=(Phase.explicit, Phase.reuse, Phase.generate),
-)
+#: an example is twelve placements: shrinking one would take longer than CI has; the failing
+#: batch prints every placement's command instead
+BATCH = dict(suppress_health_check=SLOW, phases=(Phase.explicit, Phase.reuse, Phase.generate))
+
+
+@pytest.mark.parametrize("stack", ["ground_truth", "noise_model"])
+@settings(max_examples=examples(0.06), **BATCH)
 @given(data=st.data())
 def test_camera_only_error_does_not_shrink_with_distance(stack, data):
+    """See :func:`_does_not_shrink`."""
+    _does_not_shrink(stack, data)
+
+
+@settings(max_examples=examples(0.02), **BATCH)  # the nets: 3 examples took 254 s in ci
+@given(data=st.data())
+def test_trained_camera_only_error_does_not_shrink_with_distance(data):
+    """See :func:`_does_not_shrink`."""
+    _does_not_shrink("trained", data)
+
+
+def _does_not_shrink(stack: str, data) -> None:
     """Over placements spread across 0.8-6 m, the binned mean camera-only range error does
     not shrink with distance. With ground-truth depth (the 4 cm gridding's error alone, flat
     with distance) each bin is at most ``CAMERA_DROP_TOL_M`` below the nearer one. With the
