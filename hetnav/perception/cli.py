@@ -336,15 +336,12 @@ def _train_depth_run(args: argparse.Namespace) -> int:
     return _train_and_report(train_depth, data, args, cfg)
 
 
-_SPLITS = ("train", "val", "test", "ood")
-
-
-def _splits(text: str) -> tuple[str, ...]:
+def _splits(text: str, option: str, known: tuple[str, ...]) -> tuple[str, ...]:
+    """Comma-separated distinct names among the data set's ``known`` splits."""
     names = tuple(t.strip() for t in text.split(","))
-    bad = [n for n in names if n not in _SPLITS]
-    if bad or len(set(names)) != len(names):
+    if any(n not in known for n in names) or len(set(names)) != len(names):
         raise UsageError(
-            f"--split: expected distinct splits among {', '.join(_SPLITS)}, comma-separated; "
+            f"{option}: expected distinct splits among {', '.join(known)}, comma-separated; "
             f"got {text!r}"
         )
     return names
@@ -367,7 +364,6 @@ def _train_noise_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--check",
         default="ood",
-        choices=(*_SPLITS, "none"),
         help="held-out split on which the fitted model is compared with the net (default "
         "ood, where the data set has it; none: skip)",
     )
@@ -390,8 +386,13 @@ def _train_noise_args(p: argparse.ArgumentParser) -> None:
 def _train_noise_run(args: argparse.Namespace) -> int:
     from hetnav.fileio import atomic_json, preflight
     from hetnav.perception.depth_noise import calibrate_noise
+    from hetnav.perception.stereo_data import STEREO
 
-    splits = _splits(args.split)
+    splits = _splits(args.split, "--split", STEREO.splits)
+    if args.check not in (*STEREO.splits, "none"):
+        raise UsageError(
+            f"--check: expected one of {', '.join(STEREO.splits)} or none; got {args.check!r}"
+        )
     preflight(Path(args.out))
     if args.weights is not None:  # a bad file fails before any data set is rendered
         from hetnav.perception.depth import DepthModel

@@ -370,8 +370,8 @@ def calibrate_noise(
     weights: str | Path | None,
     data_dir: str | Path,
     *,
-    split: str | Sequence[str] = "val",
-    check_split: str | None = "test",
+    split: str | Sequence[str] = ("val", "test"),
+    check_split: str | None = "ood",
     min_pixels: int = 50,
     progress: bool = False,
 ) -> dict[str, Any]:
