@@ -145,6 +145,10 @@ class DepthModel:
             raise ModelError(f"{source}: bad model_config or camera: {exc}") from None
         net = MonodepthNet(cfg.encoder, cfg.decoder, cfg.max_disparity)
         self.model = load_state(net, checkpoint["state_dict"], source)
+        #: the nearest depth the net can report: its largest disparity ``max_disparity``
+        #: (0.3 of the width) through the geometric conversion, ``f / W * b / 0.3`` (0.20 m
+        #: for the robot camera); anything nearer comes out at least this far
+        self.min_depth_m = self.focal_ratio * self.baseline_m / cfg.max_disparity
         if fuse:
             fuse_batchnorm(self.model)  # type: ignore[arg-type]
         self.model.to(memory_format=torch.channels_last)

@@ -16,6 +16,13 @@ Definitions (each computed once, here), over the pixels whose true depth ``z`` l
   (``p90_m``) of ``|p - z|`` per bin, ``n`` pixels;
 * ``obstacle_mae_1m``: mean absolute error of obstacle pixels with true depth in
   ``[0.75, 1.25)`` m (the bin centred on 1 m).
+* by true depth (``DEPTH_BANDS_M``, split at the net's nearest representable depth
+  ``min_depth_m``, ``f / W * b / max_disparity``): share of the pixels, abs rel and share of
+  the abs-rel sum per band, and ``abs_rel_representable`` / ``delta1_representable`` over
+  the pixels from ``min_depth_m`` to 6 m. With Monodepth's ``0.3 * sigmoid`` disparities the
+  robot camera cannot report anything nearer than 0.20 m, and a camera facing a wall at the
+  robot's clearance sees it at 0.10 m: those pixels count in the headline figures (the
+  issue's "within 6 m") and are shown apart so that the design limit is visible.
 
 Both conversions (geometric and the fitted Eq. 4) are measured; the headline figures are the
 weights' default conversion's.
@@ -47,12 +54,14 @@ MAE_1M_TARGET = 0.10
 MAX_DEPTH_M = 6.0
 BIN_EDGES_M = tuple(0.5 + 0.5 * i for i in range(12))  # 0.5, 1.0, ..., 6.0
 AT_1M = (0.75, 1.25)
+DEPTH_BANDS_M = (0.0, 0.5, 1.0, 2.0, 4.0, 6.0)
 
 
 @dataclass
 class DepthErrors:
     """Accumulates the figures of the module docstring over images."""
 
+    min_depth_m: float = 0.0  # the net's nearest representable depth (bands split there)
     n: int = 0
     abs_rel_sum: float = 0.0
     sq_sum: float = 0.0
@@ -60,6 +69,15 @@ class DepthErrors:
     images: int = 0
     obstacle_z: list[np.ndarray] = field(default_factory=list)
     obstacle_err: list[np.ndarray] = field(default_factory=list)
+    band_n: np.ndarray = field(init=False)
+    band_abs_rel: np.ndarray = field(init=False)
+    band_delta1: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.edges = band_edges(self.min_depth_m)
+        self.band_n = np.zeros(len(self.edges) - 1, np.int64)
+        self.band_abs_rel = np.zeros(len(self.edges) - 1)
+        self.band_delta1 = np.zeros(len(self.edges) - 1, np.int64)
 
     def add(self, pred: np.ndarray, truth: np.ndarray, obstacle: np.ndarray | None) -> None:
         """One image: ``pred``, ``truth (H, W)`` metres (truth 0 = nothing), ``obstacle (H,
@@ -72,7 +90,12 @@ class DepthErrors:
         self.n += int(zv.size)
         self.abs_rel_sum += float((err / zv).sum())
         self.sq_sum += float((err**2).sum())
-        self.delta1_n += int((np.maximum(pv / zv, zv / pv) < 1.25).sum())
+        good = np.maximum(pv / zv, zv / pv) < 1.25
+        self.delta1_n += int(good.sum())
+        band = np.clip(np.searchsorted(self.edges, zv, side="left") - 1, 0, len(self.band_n) - 1)
+        self.band_n += np.bincount(band, minlength=len(self.band_n))
+        self.band_abs_rel += np.bincount(band, err / zv, len(self.band_n))
+        self.band_delta1 += np.bincount(band[good], minlength=len(self.band_n))
         self.images += 1
         if obstacle is not None:
             o = np.asarray(obstacle, bool) & sel
@@ -89,9 +112,38 @@ class DepthErrors:
             "rmse_m": float(np.sqrt(self.sq_sum / n)) if self.n else float("nan"),
             "obstacle_mae_1m": float(oe[at1].mean()) if at1.any() else float("nan"),
             "obstacle_pixels_1m": float(at1.sum()),
+            "min_depth_m": self.min_depth_m,
+            "unrepresentable_share": float(self.band_n[0]) / n if self.min_depth_m else 0.0,
+            "abs_rel_representable": self._representable(self.band_abs_rel),
+            "delta1_representable": self._representable(self.band_delta1),
             "pixels": float(self.n),
             "images": float(self.images),
         }
+
+    def _representable(self, per_band: np.ndarray) -> float:
+        first = 1 if self.min_depth_m else 0
+        n = int(self.band_n[first:].sum())
+        return float(per_band[first:].sum()) / n if n else float("nan")
+
+    def bands(self) -> list[dict[str, Any]]:
+        """Per true-depth band ``{"lo_m", "hi_m", "share", "abs_rel", "delta1",
+        "abs_rel_share"}`` (the first band ends at ``min_depth_m`` where it is set)."""
+        total = max(int(self.band_n.sum()), 1)
+        rel = max(float(self.band_abs_rel.sum()), 1e-12)
+        out = []
+        for i, (lo, hi) in enumerate(zip(self.edges[:-1], self.edges[1:], strict=True)):
+            k = int(self.band_n[i])
+            out.append(
+                {
+                    "lo_m": float(lo),
+                    "hi_m": float(hi),
+                    "share": k / total,
+                    "abs_rel": float(self.band_abs_rel[i]) / k if k else float("nan"),
+                    "delta1": float(self.band_delta1[i]) / k if k else float("nan"),
+                    "abs_rel_share": float(self.band_abs_rel[i]) / rel,
+                }
+            )
+        return out
 
     def _obstacles(self) -> tuple[np.ndarray, np.ndarray]:
         if not self.obstacle_z:
@@ -118,6 +170,13 @@ class DepthErrors:
         return out
 
 
+def band_edges(min_depth_m: float) -> tuple[float, ...]:
+    """``DEPTH_BANDS_M`` with ``min_depth_m`` added as an edge (where it is inside)."""
+    if 0.0 < min_depth_m < MAX_DEPTH_M:
+        return tuple(sorted({*DEPTH_BANDS_M, float(min_depth_m)}))
+    return DEPTH_BANDS_M
+
+
 def evaluate(
     model: Any,
     left: np.ndarray,
@@ -136,7 +195,8 @@ def evaluate(
 
     from hetnav.types import Label
 
-    out = {c: DepthErrors() for c in conversions}
+    near = float(getattr(model, "min_depth_m", 0.0))
+    out = {c: DepthErrors(min_depth_m=near) for c in conversions}
     h, w = depth.shape[1:]
     for i in tqdm(range(len(left)), desc=desc, disable=not progress):
         d = model.disparity(left[i : i + 1])[0]
@@ -155,6 +215,22 @@ def bins_table(bins: list[dict[str, Any]]) -> str:
     for b in bins:
         rows.append(
             f"| {b['lo_m']:.1f}-{b['hi_m']:.1f} | {b['n']} | {b['mae_m']:.3f} | {b['p90_m']:.3f} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+def bands_table(bands: list[dict[str, Any]], min_depth_m: float = 0.0) -> str:
+    rows = [
+        "| true depth [m] | share of pixels | abs rel | delta1 | share of the abs-rel sum |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for b in bands:
+        mark = (
+            " (nearer than the net can report)" if min_depth_m and b["hi_m"] <= min_depth_m else ""
+        )
+        rows.append(
+            f"| {b['lo_m']:.2f}-{b['hi_m']:.2f}{mark} | {b['share']:.3f} | {b['abs_rel']:.3f} "
+            f"| {b['delta1']:.3f} | {b['abs_rel_share']:.3f} |"
         )
     return "\n".join(rows) + "\n"
 
@@ -268,10 +344,22 @@ def run(args: argparse.Namespace):
                     note=f"delta1 {f['delta1']:.4f}, RMSE {f['rmse_m']:.3f} m",
                 )
             )
+        res.rows.append(
+            Row(
+                f"{split}: abs rel, {head['min_depth_m']:.2f}-6 m",
+                head["abs_rel_representable"],
+                "",
+                note=f"delta1 {head['delta1_representable']:.4f}; "
+                f"{100 * head['unrepresentable_share']:.2f} % of the pixels are nearer than "
+                f"the net can report",
+            )
+        )
         res.notes.append(
             f"{split}: {int(head['images'])} pairs of {data}, {int(head['pixels'])} pixels "
             f"within 6 m; error versus distance on obstacle pixels ({default} conversion):\n\n"
             + bins_table(bins)
+            + f"\n{split}: all pixels by true depth ({default} conversion):\n\n"
+            + bands_table(errs[default].bands(), head["min_depth_m"])
         )
     if c:
         for i, k in enumerate(("b1", "b2", "b3", "b4")):
