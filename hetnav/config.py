@@ -634,6 +634,21 @@ class DepthTrainConfig:
     # the test pairs); offered at every range, they left the obstacles that fusion uses
     # almost as they were (MODEL_CARD.md)
     hint_near_m: float = 0.0
+    # with ``depth_hints``: a second, wider search (this largest disparity, a fraction of the
+    # width, above the net's ``max_disparity``) finds the surfaces nearer than the net can
+    # represent (below f / W * b / max_disparity, 0.2 m for the robot camera: a camera 0.10 m
+    # from a wall needs 0.6); there the hint is the net's bound and is used without the
+    # photometric test (hetnav.perception.depth_hints.beyond_cap_hints). 0: off. Measured
+    # (stop 38, 0.7, a 1500-step fine-tuning of the shipped weights, lr 1e-4, hints within
+    # 0.8 m): abs rel 0.1356, as without it (0.1357); below 0.2 m 3.11 against 3.35: the
+    # bound covers 0.18 % of the training pixels (MODEL_CARD.md)
+    hint_beyond_cap: float = 0.0
+    # with ``depth_hints``: a hint is also used where its appearance error is at most this
+    # much above the prediction's (ties: untextured surfaces); 0: strictly below. Measured
+    # (stop 38, 0.002): nearer obstacles better, near walls and far range worse; with
+    # ``hint_tie_nearer`` the near walls no longer suffer (MODEL_CARD.md); not shipped
+    hint_tie: float = 0.0
+    hint_tie_nearer: bool = False  # the tolerance only for hints nearer than the prediction
     # Stage 2, "distil": a copy of the stereo-trained net (the teacher, frozen) learns to give
     # in one pass what the teacher gives with Monodepth's mirrored post-processing (two
     # passes, the image and its mirror): target the teacher's blended left disparity at each
@@ -665,6 +680,12 @@ class DepthTrainConfig:
         _nonneg("distil_steps", self.distil_steps)
         _positive("distil_lr", self.distil_lr)
         _nonneg("hint_near_m", self.hint_near_m)
+        _nonneg("hint_tie", self.hint_tie)
+        if self.hint_beyond_cap and not self.hint_beyond_cap > self.model.max_disparity:
+            raise ValueError(
+                f"hint_beyond_cap: must be 0 or above model.max_disparity"
+                f" ({self.model.max_disparity}), got {self.hint_beyond_cap}"
+            )
         if not 1 <= self.scales <= 4:
             raise ValueError(f"scales: must be in [1, 4], got {self.scales}")
         _positive("lr", self.lr)

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["near_hints", "sgbm_disparity", "stereo_hints"]
+__all__ = ["beyond_cap_hints", "near_hints", "sgbm_disparity", "stereo_hints"]
 
 BLOCK = 5
+CAP_CLAMP = 0.98  # beyond-the-cap hints: this share of the net's largest disparity
 
 
 def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disparity: float) -> np.ndarray:
@@ -46,7 +47,12 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disparity: float) ->
 
 
 def stereo_hints(
-    left: np.ndarray, right: np.ndarray, max_disparity: float, progress: bool = False
+    left: np.ndarray,
+    right: np.ndarray,
+    max_disparity: float,
+    progress: bool = False,
+    *,
+    desc: str = "stereo hints",
 ) -> np.ndarray:
     """Hints of both views of every pair ``left``, ``right (N, h, w, 3) uint8``:
     ``(N, 2, h, w) float16``, channel 0 the left view's disparity, 1 the right view's (the
@@ -60,7 +66,7 @@ def stereo_hints(
     try:
         n, h, w, _ = left.shape
         out = np.empty((n, 2, h, w), np.float16)
-        for i in tqdm(range(n), desc="stereo hints", unit="pair", disable=not progress):
+        for i in tqdm(range(n), desc=desc, unit="pair", disable=not progress):
             out[i, 0] = sgbm_disparity(left[i], right[i], max_disparity)
             mirrored = sgbm_disparity(right[i, :, ::-1], left[i, :, ::-1], max_disparity)
             out[i, 1] = mirrored[:, ::-1]
@@ -82,3 +88,33 @@ def near_hints(
     out = hints.copy()
     out[~(out >= d_min)] = np.nan
     return out
+
+
+def beyond_cap_hints(
+    hints: np.ndarray, wide: np.ndarray, max_disparity: float, clamp: float = CAP_CLAMP
+) -> np.ndarray:
+    """``hints`` (matched within the net's ``max_disparity``) with the surfaces nearer than
+    the net can represent marked: wherever the wider search ``wide`` (the same pairs matched
+    over a larger disparity range) answers beyond ``clamp * max_disparity``, the hint becomes
+    that bound, ``clamp * max_disparity``; every other hint stays as it is. Returns a new
+    array.
+
+    Why: with ``0.3 * sigmoid`` disparities a camera 0.10 m from a wall (the robot facing it
+    at its clearance) needs 0.6 of the width, twice what the net can output; the narrow
+    search cannot match there and answers wrongly or not at all. The bound tells the net to
+    put such a surface as near as it can. :func:`hint_bound` gives the value the loss uses to
+    recognise these hints (it uses them without the photometric test, which the bound itself
+    cannot pass: it is not the true disparity). The narrow search reaches a little past the
+    bound (its range is rounded up to 16 pixels: 80 of 256, 0.31), and its few answers there
+    are kept as they are; the loss takes them without the test too, like the bound."""
+    bound = clamp * max_disparity
+    out = hints.astype(np.float32).copy()
+    beyond = np.asarray(wide, np.float32) > bound
+    out[beyond] = bound
+    return out.astype(hints.dtype)
+
+
+def hint_bound(max_disparity: float, clamp: float = CAP_CLAMP) -> float:
+    """The value of a beyond-the-cap hint (:func:`beyond_cap_hints`) as the loss compares it:
+    the bound rounded through the hints' float16 storage, less a hair."""
+    return float(np.float16(clamp * max_disparity)) - 1e-4

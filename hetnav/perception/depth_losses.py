@@ -76,17 +76,39 @@ def hint_masks(
     left: torch.Tensor,
     right: torch.Tensor,
     alpha: float,
+    forced_from: float | None = None,
+    tie: float = 0.0,
+    tie_nearer: bool = False,
 ) -> torch.Tensor:
     """Where the hints are used (Depth Hints, Watson et al. 2019): ``(N, 2, H, W) bool``, per
     view, the pixels whose proxy disparity (``hints``, NaN where none) reconstructs the view
-    better than the full-resolution prediction ``disp (N, 2, H, W)`` does."""
+    better than the full-resolution prediction ``disp (N, 2, H, W)`` does, and, with
+    ``forced_from``, every hint at least that large (the bound that marks a surface nearer
+    than the net can represent: :func:`hetnav.perception.depth_hints.beyond_cap_hints`).
+    ``tie`` > 0 also uses a hint whose appearance error is at most that much above the
+    prediction's: on an untextured surface both reconstruct it alike, and the strict test is
+    a coin toss there (measured on the test pairs' obstacles: two thirds of their hinted
+    pixels are within 0.005). ``tie_nearer``: the tolerance only for hints nearer than the
+    prediction (larger disparity): a plain foreground surface takes on the background's
+    disparity, which the photometric test cannot refute, while the matcher's false answers on
+    the walls nearer than it can search are mostly too far."""
     with torch.no_grad():
         h0 = torch.nan_to_num(hints, nan=0.0)
         masks = []
         for c, (img, src, sign) in enumerate(((left, right, -1.0), (right, left, 1.0))):
             err_d = appearance_map(img, warp_horizontal(src, sign * disp[:, c : c + 1]), alpha)
             err_h = appearance_map(img, warp_horizontal(src, sign * h0[:, c : c + 1]), alpha)
-            masks.append(torch.isfinite(hints[:, c : c + 1]) & (err_h < err_d))
+            hc = hints[:, c : c + 1]
+            better = err_h < err_d
+            if tie:
+                close = err_h < err_d + tie
+                better = better | (
+                    close & (h0[:, c : c + 1] > disp[:, c : c + 1]) if tie_nearer else close
+                )
+            use = torch.isfinite(hc) & better
+            if forced_from is not None:
+                use = use | (hc >= forced_from)
+            masks.append(use)
         return torch.cat(masks, 1)
 
 
@@ -111,6 +133,9 @@ def monodepth_loss(
     full_res: bool = False,
     hints: torch.Tensor | None = None,
     hint_weight: float = 1.0,
+    hint_forced_from: float | None = None,
+    hint_tie: float = 0.0,
+    hint_tie_nearer: bool = False,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Godard's loss summed over the scales of ``disps`` (``d_s (N, 2, H/2**s, W/2**s)``,
     channel 0 left, 1 right) for the pair ``left``, ``right (N, 3, H, W)`` in [0, 1].
@@ -129,8 +154,10 @@ def monodepth_loss(
     scale's disparity, upsampled to the input size, is pulled towards the hint,
     ``hint_weight * log(1 + |d - hint| * W)`` (pixels), where the hint reconstructs the view
     better than the full-resolution prediction does (:func:`hint_masks`; Depth Hints decides
-    per scale, one decision for all scales costs a quarter). The proxy comes from the stereo
-    pair itself, like the photometric loss; ground truth never enters."""
+    per scale, one decision for all scales costs a quarter); hints at least
+    ``hint_forced_from`` are used everywhere, and ``hint_tie`` widens the test
+    (:func:`hint_masks`). The proxy comes from the stereo pair itself, like the photometric
+    loss; ground truth never enters."""
     total = torch.zeros((), dtype=torch.float32)
     ap_sum = sm_sum = lr_sum = hint_sum = 0.0
     h, w = left.shape[-2:]
@@ -155,7 +182,16 @@ def monodepth_loss(
         )
         if hints is not None:
             if use is None:
-                use = hint_masks(disps[0].float(), hints, left, right, ssim_weight)
+                use = hint_masks(
+                    disps[0].float(),
+                    hints,
+                    left,
+                    right,
+                    ssim_weight,
+                    hint_forced_from,
+                    hint_tie,
+                    hint_tie_nearer,
+                )
             up = (
                 d
                 if d.shape[-2:] == (h, w)

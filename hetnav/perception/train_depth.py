@@ -45,6 +45,7 @@ import torch
 
 from hetnav.config import DepthModelConfig, DepthTrainConfig
 from hetnav.errors import UsageError
+from hetnav.perception.depth_hints import hint_bound
 from hetnav.perception.depth_losses import monodepth_loss
 from hetnav.perception.model_io import MEAN, STD, count_macs, count_params
 from hetnav.perception.nets import MonodepthNet
@@ -177,6 +178,9 @@ def _loss(model, x, left, right, cfg: DepthTrainConfig, bf16: bool, hints=None):
         full_res=cfg.full_res,
         hints=hints,
         hint_weight=cfg.hint_weight,
+        hint_forced_from=hint_bound(cfg.model.max_disparity) if cfg.hint_beyond_cap else None,
+        hint_tie=cfg.hint_tie,
+        hint_tie_nearer=cfg.hint_tie_nearer,
     )
 
 
@@ -318,6 +322,14 @@ def train_net(
             hints = near_hints(
                 hints, focal_ratio, float(data.camera["baseline_m"]), cfg.hint_near_m
             )
+        if cfg.hint_beyond_cap:
+            from hetnav.perception.depth_hints import beyond_cap_hints
+
+            wide = stereo_hints(
+                data.left, data.right, cfg.hint_beyond_cap, progress=progress, desc="wide hints"
+            )
+            hints = beyond_cap_hints(hints, wide, cfg.model.max_disparity)
+            del wide
     batches = _Batches(data, cfg, hints, key=_KEY if start is None else _FINETUNE_KEY)
     load0 = os.getloadavg()[0]
     bar = tqdm(total=cfg.steps, initial=step, desc="train depth", unit="step", disable=not progress)

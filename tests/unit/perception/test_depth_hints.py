@@ -9,7 +9,14 @@ import torch
 
 from hetnav.config import DepthModelConfig, DepthTrainConfig
 from hetnav.perception.depth import DepthModel, blend_mirrored, save_depth_model
-from hetnav.perception.depth_hints import near_hints, sgbm_disparity, stereo_hints
+from hetnav.perception.depth_hints import (
+    CAP_CLAMP,
+    beyond_cap_hints,
+    hint_bound,
+    near_hints,
+    sgbm_disparity,
+    stereo_hints,
+)
 from hetnav.perception.depth_losses import hint_masks, monodepth_loss, warp_horizontal
 from hetnav.perception.nets import MonodepthNet
 
@@ -74,6 +81,31 @@ def test_hints_of_the_right_view_are_the_mirrored_match():
     assert np.array_equal(hints, again, equal_nan=True)  # deterministic
 
 
+def test_a_wall_nearer_than_the_net_can_represent_gets_the_bound_as_its_hint():
+    # 0.45 of the width: a wall 0.13 m from the robot camera, beyond the net's 0.3
+    rng = np.random.default_rng(4)
+    h, w, k = 64, 128, 58
+    left, right = _pair(rng, h, w, k)
+    narrow = stereo_hints(left[None], right[None], 0.3)
+    wide = stereo_hints(left[None], right[None], 0.6)
+    v = np.isfinite(wide[0, 0])
+    assert v.mean() > 0.3  # the wide search finds it where both cameras see the wall
+    assert np.median(wide[0, 0][v].astype(np.float32)) * w == pytest.approx(k, abs=0.5)
+    assert not (narrow[0, 0] > 0.3 * CAP_CLAMP).any()  # the narrow one cannot
+    out = beyond_cap_hints(narrow, wide, 0.3)
+    assert out.dtype == narrow.dtype and out is not narrow
+    marked = out >= hint_bound(0.3)
+    assert np.array_equal(marked, wide > np.float16(0.3 * CAP_CLAMP))
+    assert np.all(out[marked] == np.float16(0.3 * CAP_CLAMP))
+    # every other hint is the narrow search's own
+    assert np.array_equal(out[~marked], narrow[~marked], equal_nan=True)
+    # a pair within the net's range is left as it was
+    left, right = _pair(rng, h, w, 12)
+    narrow = stereo_hints(left[None], right[None], 0.3)
+    wide = stereo_hints(left[None], right[None], 0.6)
+    assert np.array_equal(beyond_cap_hints(narrow, wide, 0.3), narrow, equal_nan=True)
+
+
 def _tensors(rng, n, h, w, k):
     pairs = [_pair(rng, h, w, k) for _ in range(n)]
 
@@ -100,6 +132,25 @@ def test_hints_are_used_only_where_they_explain_the_pair_better():
     # NaN hints are never used
     none = torch.full_like(true, float("nan"))
     assert not hint_masks(wrong, none, left, right, 0.85).any()
+
+
+def test_bound_hints_are_used_even_where_they_explain_the_pair_worse():
+    rng = np.random.default_rng(5)
+    h, w, k = 32, 64, 6
+    left, right = _tensors(rng, 1, h, w, k)
+    true = torch.full((1, 2, h, w), k / w)
+    bound = torch.full((1, 2, h, w), float(np.float16(0.3 * CAP_CLAMP)))
+    bound[:, :, :, : w // 2] = float("nan")
+    gated = hint_masks(true, bound, left, right, 0.85)
+    assert gated[:, :, :, k + 2 : -k - 2].float().mean() < 0.05
+    forced = hint_masks(true, bound, left, right, 0.85, hint_bound(0.3))
+    assert torch.equal(forced, torch.isfinite(bound))
+    # an ordinary hint below the bound keeps the photometric test
+    wrong = torch.full((1, 2, h, w), 1 / w)
+    assert torch.equal(
+        hint_masks(true, wrong, left, right, 0.85, hint_bound(0.3)),
+        hint_masks(true, wrong, left, right, 0.85),
+    )
 
 
 def test_the_hint_term_pulls_the_prediction_towards_the_hint():
@@ -195,3 +246,32 @@ def test_the_full_resolution_loss_changes_only_the_coarse_scales():
     plain = monodepth_loss([d0, *coarse], left, right, **kw)[1]
     assert plain["appearance"] != pytest.approx(four["appearance"], rel=1e-3)
     assert not dataclasses.asdict(DepthTrainConfig())["depth_hints"]  # the shipped recipe
+
+
+def test_the_wide_search_must_reach_beyond_the_nets_largest_disparity():
+    assert DepthTrainConfig().hint_beyond_cap == 0.0  # off by default
+    assert DepthTrainConfig(hint_beyond_cap=0.7).hint_beyond_cap == 0.7
+    with pytest.raises(ValueError, match=r"hint_beyond_cap: must be 0 or above"):
+        DepthTrainConfig(hint_beyond_cap=0.3)
+
+
+def test_a_tie_tolerance_uses_hints_that_explain_an_untextured_surface_as_well():
+    h, w = 16, 32
+    grey = torch.full((1, 3, h, w), 0.5)  # no texture: every disparity reconstructs it alike
+    pred = torch.full((1, 2, h, w), 2 / w)
+    hint = torch.full((1, 2, h, w), 5 / w)
+    assert not hint_masks(pred, hint, grey, grey, 0.85).any()  # strict: never better
+    assert hint_masks(pred, hint, grey, grey, 0.85, tie=0.002).all()
+    # nearer-only: the tie goes to a hint nearer than the prediction, not to a farther one
+    assert hint_masks(pred, hint, grey, grey, 0.85, tie=0.002, tie_nearer=True).all()
+    farther = torch.full_like(pred, 1 / w)
+    assert not hint_masks(pred, farther, grey, grey, 0.85, tie=0.002, tie_nearer=True).any()
+    # on texture a wrong hint still loses by more than the tolerance
+    rng = np.random.default_rng(6)
+    left, right = _tensors(rng, 1, h, w, 4)
+    true, wrong = torch.full_like(pred, 4 / w), torch.full_like(pred, 1 / w)
+    used = hint_masks(true, wrong, left, right, 0.85, tie=0.002)[:, :, :, 6:-6]
+    assert used.float().mean() < 0.05
+    assert DepthTrainConfig().hint_tie == 0.0 and not DepthTrainConfig().hint_tie_nearer
+    with pytest.raises(ValueError, match=r"hint_tie"):
+        DepthTrainConfig(hint_tie=-0.1)
