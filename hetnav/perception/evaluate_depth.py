@@ -19,7 +19,9 @@ Definitions (each computed once, here), over the pixels whose true depth ``z`` l
 * by true depth (``DEPTH_BANDS_M``, split at the net's nearest representable depth
   ``min_depth_m``, ``f / W * b / max_disparity``): share of the pixels, abs rel and share of
   the abs-rel sum per band, and ``abs_rel_representable`` / ``delta1_representable`` over
-  the pixels from ``min_depth_m`` to 6 m. With Monodepth's ``0.3 * sigmoid`` disparities the
+  the pixels from ``min_depth_m`` to 6 m (bands are ``(lo, hi]``; the split is the
+  geometric conversion's limit for every conversion, Eq. 4's clamp stops nearer depths
+  sooner). With Monodepth's ``0.3 * sigmoid`` disparities the
   robot camera cannot report anything nearer than 0.20 m, and a camera facing a wall at the
   robot's clearance sees it at 0.10 m: those pixels count in the headline figures (the
   issue's "within 6 m") and are shown apart so that the design limit is visible.
