@@ -681,6 +681,8 @@ class DepthTrainConfig:
         _positive("distil_lr", self.distil_lr)
         _nonneg("hint_near_m", self.hint_near_m)
         _nonneg("hint_tie", self.hint_tie)
+        if self.hint_tie_nearer and not self.hint_tie:
+            raise ValueError("hint_tie_nearer: needs hint_tie above 0")
         if self.hint_beyond_cap and not self.hint_beyond_cap > self.model.max_disparity:
             raise ValueError(
                 f"hint_beyond_cap: must be 0 or above model.max_disparity"

@@ -77,6 +77,8 @@ class DepthErrors:
 
     def __post_init__(self) -> None:
         self.edges = band_edges(self.min_depth_m)
+        #: the bands nearer than the net can report (those ending at or before min_depth_m)
+        self.unreportable = int(np.searchsorted(self.edges[1:], self.min_depth_m, side="right"))
         self.band_n = np.zeros(len(self.edges) - 1, np.int64)
         self.band_abs_rel = np.zeros(len(self.edges) - 1)
         self.band_delta1 = np.zeros(len(self.edges) - 1, np.int64)
@@ -115,7 +117,7 @@ class DepthErrors:
             "obstacle_mae_1m": float(oe[at1].mean()) if at1.any() else float("nan"),
             "obstacle_pixels_1m": float(at1.sum()),
             "min_depth_m": self.min_depth_m,
-            "unrepresentable_share": float(self.band_n[0]) / n if self.min_depth_m else 0.0,
+            "unrepresentable_share": float(self.band_n[: self.unreportable].sum()) / n,
             "abs_rel_representable": self._representable(self.band_abs_rel),
             "delta1_representable": self._representable(self.band_delta1),
             "pixels": float(self.n),
@@ -123,13 +125,13 @@ class DepthErrors:
         }
 
     def _representable(self, per_band: np.ndarray) -> float:
-        first = 1 if self.min_depth_m else 0
-        n = int(self.band_n[first:].sum())
-        return float(per_band[first:].sum()) / n if n else float("nan")
+        n = int(self.band_n[self.unreportable :].sum())
+        return float(per_band[self.unreportable :].sum()) / n if n else float("nan")
 
     def bands(self) -> list[dict[str, Any]]:
         """Per true-depth band ``{"lo_m", "hi_m", "share", "abs_rel", "delta1",
-        "abs_rel_share"}`` (the first band ends at ``min_depth_m`` where it is set)."""
+        "abs_rel_share", "reportable"}`` (a band ends at ``min_depth_m`` where it is set;
+        the bands up to there are not reportable)."""
         total = max(int(self.band_n.sum()), 1)
         rel = max(float(self.band_abs_rel.sum()), 1e-12)
         out = []
@@ -143,6 +145,7 @@ class DepthErrors:
                     "abs_rel": float(self.band_abs_rel[i]) / k if k else float("nan"),
                     "delta1": float(self.band_delta1[i]) / k if k else float("nan"),
                     "abs_rel_share": float(self.band_abs_rel[i]) / rel,
+                    "reportable": i >= self.unreportable,
                 }
             )
         return out
@@ -221,15 +224,13 @@ def bins_table(bins: list[dict[str, Any]]) -> str:
     return "\n".join(rows) + "\n"
 
 
-def bands_table(bands: list[dict[str, Any]], min_depth_m: float = 0.0) -> str:
+def bands_table(bands: list[dict[str, Any]]) -> str:
     rows = [
         "| true depth [m] | share of pixels | abs rel | delta1 | share of the abs-rel sum |",
         "|---|---:|---:|---:|---:|",
     ]
     for b in bands:
-        mark = (
-            " (nearer than the net can report)" if min_depth_m and b["hi_m"] <= min_depth_m else ""
-        )
+        mark = "" if b["reportable"] else " (nearer than the net can report)"
         rows.append(
             f"| {b['lo_m']:.2f}-{b['hi_m']:.2f}{mark} | {b['share']:.3f} | {b['abs_rel']:.3f} "
             f"| {b['delta1']:.3f} | {b['abs_rel_share']:.3f} |"
@@ -361,7 +362,7 @@ def run(args: argparse.Namespace):
             f"within 6 m; error versus distance on obstacle pixels ({default} conversion):\n\n"
             + bins_table(bins)
             + f"\n{split}: all pixels by true depth ({default} conversion):\n\n"
-            + bands_table(errs[default].bands(), head["min_depth_m"])
+            + bands_table(errs[default].bands())
         )
     if c:
         for i, k in enumerate(("b1", "b2", "b3", "b4")):

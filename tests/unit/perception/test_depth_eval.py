@@ -32,6 +32,7 @@ def test_per_band_figures_add_up_to_the_headline_ones():
     assert sum(b["abs_rel_share"] for b in bands) == pytest.approx(1.0)
     assert bands[0]["abs_rel"] == pytest.approx(rel[:2].mean())
     assert bands[0]["delta1"] == 0.0
+    assert [b["reportable"] for b in bands] == [False] + [True] * 5
     # without a limit nothing is set apart
     plain = DepthErrors()
     plain.add(pred, truth, None)

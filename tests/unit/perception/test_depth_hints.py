@@ -275,3 +275,5 @@ def test_a_tie_tolerance_uses_hints_that_explain_an_untextured_surface_as_well()
     assert DepthTrainConfig().hint_tie == 0.0 and not DepthTrainConfig().hint_tie_nearer
     with pytest.raises(ValueError, match=r"hint_tie"):
         DepthTrainConfig(hint_tie=-0.1)
+    with pytest.raises(ValueError, match=r"hint_tie_nearer: needs hint_tie"):
+        DepthTrainConfig(hint_tie_nearer=True)
