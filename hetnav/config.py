@@ -649,6 +649,17 @@ class DepthTrainConfig:
     # ``hint_tie_nearer`` the near walls no longer suffer (MODEL_CARD.md); not shipped
     hint_tie: float = 0.0
     hint_tie_nearer: bool = False  # the tolerance only for hints nearer than the prediction
+    # with ``depth_hints``: a training pair is drawn (with replacement, per step) with weight
+    # ``1 + near_oversample * s``, ``s`` the share of its pixels (both views) whose offered
+    # hint puts the surface within ``near_oversample_m``; 0: every pair once per epoch. The
+    # views facing a wall are 2 % of the training pairs, and the shipped weights put such
+    # walls 1.75x too far on the training pairs themselves although 61 % of their pixels
+    # carry a hint that passes the photometric test. Measured (stop 39, factors 3-30, 1500-step
+    # fine-tunings): the near walls improve (abs rel 0.2-0.5 m 0.71 to 0.44 at 10, overall
+    # 0.140 to 0.127), but the plain obstacles at 1 m get worse (0.22 to 0.30-0.35 m) at
+    # every factor; not shipped (MODEL_CARD.md)
+    near_oversample: float = 0.0
+    near_oversample_m: float = 0.5
     # Stage 2, "distil": a copy of the stereo-trained net (the teacher, frozen) learns to give
     # in one pass what the teacher gives with Monodepth's mirrored post-processing (two
     # passes, the image and its mirror): target the teacher's blended left disparity at each
@@ -681,6 +692,10 @@ class DepthTrainConfig:
         _positive("distil_lr", self.distil_lr)
         _nonneg("hint_near_m", self.hint_near_m)
         _nonneg("hint_tie", self.hint_tie)
+        _nonneg("near_oversample", self.near_oversample)
+        _positive("near_oversample_m", self.near_oversample_m)
+        if self.near_oversample and not self.depth_hints:
+            raise ValueError("near_oversample: needs depth_hints (it weighs pairs by their hints)")
         if self.hint_tie_nearer and not self.hint_tie:
             raise ValueError("hint_tie_nearer: needs hint_tie above 0")
         if self.hint_beyond_cap and not self.hint_beyond_cap > self.model.max_disparity:

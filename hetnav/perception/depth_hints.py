@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["beyond_cap_hints", "near_hints", "sgbm_disparity", "stereo_hints"]
+__all__ = ["beyond_cap_hints", "near_hints", "near_shares", "sgbm_disparity", "stereo_hints"]
 
 BLOCK = 5
 CAP_CLAMP = 0.98  # beyond-the-cap hints: this share of the net's largest disparity
@@ -87,6 +87,22 @@ def near_hints(
     d_min = focal_ratio * baseline_m / near_m
     out = hints.copy()
     out[~(out >= d_min)] = np.nan
+    return out
+
+
+def near_shares(
+    hints: np.ndarray, focal_ratio: float, baseline_m: float, near_m: float
+) -> np.ndarray:
+    """Per pair of ``hints (N, 2, h, w)`` (fractions of width, NaN where none), the share of
+    its pixels (both views) where the matcher puts the surface within ``near_m``: hint
+    disparity at least ``focal_ratio * baseline_m / near_m``. ``(N,) float64`` in [0, 1]."""
+    if not near_m > 0:
+        raise ValueError(f"near_m: must be above 0, got {near_m}")
+    d_min = focal_ratio * baseline_m / near_m
+    n = len(hints)
+    out = np.empty(n, np.float64)
+    for i in range(n):  # one pair at a time: the comparison of all of them at once is big
+        out[i] = float(np.mean(np.asarray(hints[i], np.float32) >= d_min))
     return out
 
 

@@ -51,6 +51,7 @@ from hetnav.perception.model_io import MEAN, STD, count_macs, count_params
 from hetnav.perception.nets import MonodepthNet
 from hetnav.perception.training import (
     EpochSampler,
+    WeightedSampler,
     bf16_supported,
     colour_jitter,
     gen,
@@ -125,12 +126,17 @@ class _Batches:
         cfg: DepthTrainConfig,
         hints: np.ndarray | None = None,
         key: int = _KEY,
+        weights: np.ndarray | None = None,
     ) -> None:
         self.data = data
         self.cfg = cfg
         self.hints = hints
         self.key = key
-        self.sampler = EpochSampler(len(data.left), cfg.batch_size, cfg.seed, key)
+        self.sampler: EpochSampler | WeightedSampler = (
+            EpochSampler(len(data.left), cfg.batch_size, cfg.seed, key)
+            if weights is None
+            else WeightedSampler(weights, cfg.batch_size, cfg.seed, key)
+        )
 
     def batch(
         self, step: int
@@ -330,7 +336,26 @@ def train_net(
             )
             hints = beyond_cap_hints(hints, wide, cfg.model.max_disparity)
             del wide
-    batches = _Batches(data, cfg, hints, key=_KEY if start is None else _FINETUNE_KEY)
+    weights = None
+    if hints is not None and cfg.near_oversample:
+        from hetnav.perception.depth_hints import near_shares
+
+        focal_ratio = float(data.camera["focal_px_input"]) / data.input_size[0]
+        shares = near_shares(
+            hints, focal_ratio, float(data.camera["baseline_m"]), cfg.near_oversample_m
+        )
+        weights = 1.0 + cfg.near_oversample * shares
+        if progress:
+            near = shares > 0
+            tqdm.write(
+                f"near oversampling: {int(np.sum(near))} of {len(shares)} pairs have hints"
+                f" within {cfg.near_oversample_m} m; they make"
+                f" {float(np.sum(weights[near]) / np.sum(weights)):.1%} of the draws"
+                f" ({float(np.mean(near)):.1%} without oversampling)"
+            )
+    batches = _Batches(
+        data, cfg, hints, key=_KEY if start is None else _FINETUNE_KEY, weights=weights
+    )
     load0 = os.getloadavg()[0]
     bar = tqdm(total=cfg.steps, initial=step, desc="train depth", unit="step", disable=not progress)
     t_start = time.perf_counter() - elapsed

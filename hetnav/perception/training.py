@@ -18,6 +18,7 @@ from hetnav.fileio import atomic_path
 
 __all__ = [
     "EpochSampler",
+    "WeightedSampler",
     "atomic_save",
     "bf16_supported",
     "colour_jitter",
@@ -50,6 +51,25 @@ class EpochSampler:
         order = self._perm[1]
         b = self.batch_size
         return order[(pos * b + np.arange(b)) % self.n]
+
+
+class WeightedSampler:
+    """Deterministic mini-batches drawn with replacement, sample ``i`` with probability
+    proportional to ``weights[i]``; :meth:`indices` of ``step`` is seeded by ``(seed, key, 0,
+    step)`` and depends on nothing else (so a resumed run draws what an unbroken one does)."""
+
+    def __init__(self, weights: np.ndarray, batch_size: int, seed: int, key: int) -> None:
+        w = np.asarray(weights, np.float64)
+        if w.ndim != 1 or len(w) == 0 or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError("weights: a non-empty 1-D array of finite values >= 0")
+        if not w.sum() > 0:
+            raise ValueError("weights: at least one must be above 0")
+        self.p = w / w.sum()
+        self.batch_size, self.seed, self.key = batch_size, seed, key
+
+    def indices(self, step: int) -> np.ndarray:
+        """The ``batch_size`` sample indices of ``step``."""
+        return gen(self.seed, self.key, 0, step).choice(len(self.p), self.batch_size, p=self.p)
 
 
 def bf16_supported() -> bool:

@@ -14,6 +14,7 @@ from hetnav.perception.depth_hints import (
     beyond_cap_hints,
     hint_bound,
     near_hints,
+    near_shares,
     sgbm_disparity,
     stereo_hints,
 )
@@ -277,3 +278,60 @@ def test_a_tie_tolerance_uses_hints_that_explain_an_untextured_surface_as_well()
         DepthTrainConfig(hint_tie=-0.1)
     with pytest.raises(ValueError, match=r"hint_tie_nearer: needs hint_tie"):
         DepthTrainConfig(hint_tie_nearer=True)
+
+
+def test_near_shares_count_the_hinted_pixels_within_the_range_over_both_views():
+    # focal length half the width, baseline 0.12 m: disparity 0.06 / z
+    z = np.array(
+        [[[[0.3, 0.45, 0.55, np.nan]], [[0.2, np.nan, 2.0, 3.0]]], [[[1.0] * 4], [[np.nan] * 4]]],
+        np.float32,
+    )  # (2 pairs, 2 views, 1, 4)
+    hints = np.where(np.isfinite(z), 0.06 / z, np.nan).astype(np.float16)
+    shares = near_shares(hints, 0.5, 0.12, 0.5)
+    assert shares.shape == (2,) and shares.dtype == np.float64
+    assert shares.tolist() == [3 / 8, 0.0]  # 0.3, 0.45 and 0.2 m of the first pair's 8 pixels
+    assert near_shares(hints, 0.5, 0.12, 1.5).tolist() == [4 / 8, 4 / 8]
+    with pytest.raises(ValueError, match="near_m"):
+        near_shares(hints, 0.5, 0.12, 0.0)
+
+
+def test_near_oversampling_draws_the_pairs_by_their_weights_and_needs_hints():
+    from hetnav.perception.training import WeightedSampler
+
+    w = np.array([1.0, 1.0, 8.0, 0.0])
+    a = WeightedSampler(w, 8, 0, 5)
+    b = WeightedSampler(w, 8, 0, 5)
+    draws = np.concatenate([a.indices(s) for s in range(500)])
+    assert np.array_equal(draws[:80], np.concatenate([b.indices(s) for s in range(10)]))
+    assert np.array_equal(a.indices(123), b.indices(123))  # a step's draw is its own
+    counts = np.bincount(draws, minlength=4) / len(draws)
+    assert counts[3] == 0.0
+    assert counts[2] == pytest.approx(0.8, abs=0.02) and counts[0] == pytest.approx(0.1, abs=0.02)
+    with pytest.raises(ValueError, match="weights"):
+        WeightedSampler(np.zeros(3), 8, 0, 5)
+    with pytest.raises(ValueError, match="weights"):
+        WeightedSampler(np.array([1.0, -1.0]), 8, 0, 5)
+    assert DepthTrainConfig().near_oversample == 0.0  # off by default
+    with pytest.raises(ValueError, match="near_oversample: needs depth_hints"):
+        DepthTrainConfig(near_oversample=10.0)
+    with pytest.raises(ValueError, match="near_oversample_m"):
+        DepthTrainConfig(depth_hints=True, near_oversample=10.0, near_oversample_m=0.0)
+    with pytest.raises(ValueError, match="near_oversample"):
+        DepthTrainConfig(depth_hints=True, near_oversample=-1.0)
+
+
+def test_batches_with_weights_draw_only_the_weighted_pairs():
+    from hetnav.perception.train_depth import DepthTrainData, _Batches
+
+    rng = np.random.default_rng(7)
+    h, w = 32, 64
+    pairs = [_pair(rng, h, w, int(k)) for k in (3, 5, 7, 9)]
+    left = np.stack([p[0] for p in pairs])
+    right = np.stack([p[1] for p in pairs])
+    data = DepthTrainData(left, right, left[:0], right[:0], {}, "0" * 64, {})
+    cfg = DepthTrainConfig(model=TINY, batch_size=4, colour_jitter=0.0, hflip=False)
+    batches = _Batches(data, cfg, weights=np.array([0.0, 0.0, 1.0, 0.0]))
+    for step in range(3):
+        _, lt, _, _ = batches.batch(step)
+        for i in range(4):
+            assert np.allclose(lt[i].numpy(), left[2].transpose(2, 0, 1) / 255.0)
