@@ -660,6 +660,16 @@ class DepthTrainConfig:
     # every factor; not shipped (MODEL_CARD.md)
     near_oversample: float = 0.0
     near_oversample_m: float = 0.5
+    # the obstacles' disparity smoothed harder: where the shipped segmentation net sees an
+    # obstacle in a training view (its own prediction at the training size, no ground truth),
+    # each scale adds ``region_smooth_weight / 2**s`` times the mean |grad d| between
+    # neighbouring obstacle pixels, with no image-edge weighting
+    # (hetnav.perception.depth_losses.region_smoothness). A plain obstacle's interior carries
+    # no stereo signal, and the net fills it with the background's disparity; 0: off.
+    # Measured (stop 39, weight 2, a 1500-step fine-tuning of the shipped weights): abs rel
+    # 0.1326 against 0.1363 without it, obstacles at 1 m 0.212 against 0.208 m: it does not
+    # hold the obstacles; not shipped (MODEL_CARD.md)
+    region_smooth_weight: float = 0.0
     # Stage 2, "distil": a copy of the stereo-trained net (the teacher, frozen) learns to give
     # in one pass what the teacher gives with Monodepth's mirrored post-processing (two
     # passes, the image and its mirror): target the teacher's blended left disparity at each
@@ -693,6 +703,7 @@ class DepthTrainConfig:
         _nonneg("hint_near_m", self.hint_near_m)
         _nonneg("hint_tie", self.hint_tie)
         _nonneg("near_oversample", self.near_oversample)
+        _nonneg("region_smooth_weight", self.region_smooth_weight)
         _positive("near_oversample_m", self.near_oversample_m)
         if self.near_oversample and not self.depth_hints:
             raise ValueError("near_oversample: needs depth_hints (it weighs pairs by their hints)")

@@ -26,6 +26,7 @@ __all__ = [
     "edge_aware_smoothness",
     "hint_masks",
     "monodepth_loss",
+    "region_smoothness",
     "ssim",
     "warp_horizontal",
 ]
@@ -122,6 +123,18 @@ def edge_aware_smoothness(disp: torch.Tensor, img: torch.Tensor) -> torch.Tensor
     return (dx_d * torch.exp(-dx_i)).mean() + (dy_d * torch.exp(-dy_i)).mean()
 
 
+def region_smoothness(disp: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``|dx d| + |dy d|`` of ``disp (N, 1, H, W)`` between neighbouring pixels that are both
+    in ``mask (N, 1, H, W)`` (bool), summed and divided by the pixel count (so that it adds
+    to :func:`edge_aware_smoothness` inside the mask), with no image-edge weighting."""
+    m = mask.to(disp.dtype)
+    mx = m[..., :, 1:] * m[..., :, :-1]
+    my = m[..., 1:, :] * m[..., :-1, :]
+    dx = (disp[..., :, 1:] - disp[..., :, :-1]).abs() * mx
+    dy = (disp[..., 1:, :] - disp[..., :-1, :]).abs() * my
+    return (dx.sum() + dy.sum()) / disp.numel()
+
+
 def monodepth_loss(
     disps: list[torch.Tensor],
     left: torch.Tensor,
@@ -136,6 +149,8 @@ def monodepth_loss(
     hint_forced_from: float | None = None,
     hint_tie: float = 0.0,
     hint_tie_nearer: bool = False,
+    regions: torch.Tensor | None = None,
+    region_smooth_weight: float = 0.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Godard's loss summed over the scales of ``disps`` (``d_s (N, 2, H/2**s, W/2**s)``,
     channel 0 left, 1 right) for the pair ``left``, ``right (N, 3, H, W)`` in [0, 1].
@@ -157,9 +172,14 @@ def monodepth_loss(
     per scale, one decision for all scales costs a quarter); hints at least
     ``hint_forced_from`` are used everywhere, and ``hint_tie`` widens the test
     (:func:`hint_masks`). The proxy comes from the stereo pair itself, like the photometric
-    loss; ground truth never enters."""
+    loss; ground truth never enters.
+
+    ``regions (N, 2, H, W) bool``: per view, the pixels of regions whose disparity should vary
+    little (the obstacles as a segmentation net sees them), where each scale adds
+    ``region_smooth_weight / 2**s`` times :func:`region_smoothness` (a pixel at a scale is in
+    a region where every input pixel under it is), reported as ``"region"``."""
     total = torch.zeros((), dtype=torch.float32)
-    ap_sum = sm_sum = lr_sum = hint_sum = 0.0
+    ap_sum = sm_sum = lr_sum = hint_sum = reg_sum = 0.0
     h, w = left.shape[-2:]
     use = None
     hints_0 = torch.nan_to_num(hints, nan=0.0) if hints is not None else None
@@ -170,6 +190,11 @@ def monodepth_loss(
         else:
             il, ir = F.avg_pool2d(left, 2**s), F.avg_pool2d(right, 2**s)
         sm = edge_aware_smoothness(d[:, :1], il) + edge_aware_smoothness(d[:, 1:2], ir)
+        if regions is not None and region_smooth_weight:
+            r = regions if s == 0 else F.avg_pool2d(regions.float(), 2**s) > 1.0 - 1e-6
+            reg = region_smoothness(d[:, :1], r[:, :1]) + region_smoothness(d[:, 1:2], r[:, 1:2])
+            total = total + region_smooth_weight / 2**s * reg
+            reg_sum += float(reg.detach())
         if full_res and s > 0:
             d = F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False)
             il, ir = left, right
@@ -214,5 +239,6 @@ def monodepth_loss(
         "smooth": sm_sum,
         "lr": lr_sum,
         "hint": hint_sum,
+        "region": reg_sum,
     }
     return total, parts

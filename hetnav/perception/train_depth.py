@@ -127,10 +127,13 @@ class _Batches:
         hints: np.ndarray | None = None,
         key: int = _KEY,
         weights: np.ndarray | None = None,
+        regions: np.ndarray | None = None,
     ) -> None:
         self.data = data
         self.cfg = cfg
         self.hints = hints
+        self.regions = regions
+        self.last_regions: torch.Tensor | None = None
         self.key = key
         self.sampler: EpochSampler | WeightedSampler = (
             EpochSampler(len(data.left), cfg.batch_size, cfg.seed, key)
@@ -141,6 +144,9 @@ class _Batches:
     def batch(
         self, step: int
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """The net's input, the pair, and the hints (None without them); the batch's regions
+        (:func:`obstacle_regions`, mirrored and swapped with the pair) are left in
+        :attr:`last_regions`."""
         cfg = self.cfg
         b = cfg.batch_size
         idx = self.sampler.indices(step)
@@ -149,6 +155,7 @@ class _Batches:
         ls = np.empty((b, h, w, 3), np.float32)
         rs = np.empty((b, h, w, 3), np.float32)
         hs = np.empty((b, 2, h, w), np.float32) if self.hints is not None else None
+        rs_ = np.empty((b, 2, h, w), bool) if self.regions is not None else None
         for i, k in enumerate(idx):
             left = self.data.left[k].astype(np.float32) / 255.0
             right = self.data.right[k].astype(np.float32) / 255.0
@@ -159,6 +166,10 @@ class _Batches:
             if hs is not None and self.hints is not None:
                 hk = self.hints[k]
                 hs[i] = hk[::-1, :, ::-1] if flip else hk
+            if rs_ is not None and self.regions is not None:
+                rk = self.regions[k]
+                rs_[i] = rk[::-1, :, ::-1] if flip else rk
+        self.last_regions = torch.from_numpy(rs_) if rs_ is not None else None
         left_t, right_t = _to_tensor(ls), _to_tensor(rs)
         hints_t = torch.from_numpy(hs) if hs is not None else None
         return normalise(left_t), left_t, right_t, hints_t
@@ -171,7 +182,7 @@ def normalise(x01: torch.Tensor) -> torch.Tensor:
     return (x01 - mean) / std
 
 
-def _loss(model, x, left, right, cfg: DepthTrainConfig, bf16: bool, hints=None):
+def _loss(model, x, left, right, cfg: DepthTrainConfig, bf16: bool, hints=None, regions=None):
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         disps = model(x.contiguous(memory_format=torch.channels_last))
     return monodepth_loss(
@@ -187,7 +198,28 @@ def _loss(model, x, left, right, cfg: DepthTrainConfig, bf16: bool, hints=None):
         hint_forced_from=hint_bound(cfg.model.max_disparity) if cfg.hint_beyond_cap else None,
         hint_tie=cfg.hint_tie,
         hint_tie_nearer=cfg.hint_tie_nearer,
+        regions=regions,
+        region_smooth_weight=cfg.region_smooth_weight,
     )
+
+
+def obstacle_regions(left: np.ndarray, right: np.ndarray, progress: bool = False) -> np.ndarray:
+    """Where the shipped segmentation net sees an obstacle in both views of every pair
+    ``left``, ``right (N, h, w, 3) uint8``, at their own size: ``(N, 2, h, w) bool``,
+    channel 0 the left view, 1 the right one. The net's own labels, never the data's."""
+    from tqdm import tqdm
+
+    from hetnav.perception.segmentation import Segmenter
+    from hetnav.types import Label
+
+    seg = Segmenter.load()
+    n = len(left)
+    out = np.empty((n, 2) + left.shape[1:3], bool)
+    for i in tqdm(range(0, n, 16), desc="obstacle regions", disable=not progress):
+        for c, views in enumerate((left, right)):
+            labels, _ = seg.predict_batch(views[i : i + 16])
+            out[i : i + 16, c] = labels == int(Label.OBSTACLE)
+    return out
 
 
 def validate(model, data: DepthTrainData, cfg: DepthTrainConfig) -> dict[str, float]:
@@ -306,6 +338,14 @@ def train_net(
     torch.manual_seed(cfg.seed * 1000 + _KEY)
     model = build_net(cfg.model)
     options = _options(cfg, data)
+    if cfg.region_smooth_weight:
+        import hashlib
+
+        from hetnav.perception.segmentation import default_weights_path
+
+        options["region_segmenter_sha256"] = hashlib.sha256(
+            default_weights_path().read_bytes()
+        ).hexdigest()
     if start is not None:
         load_state(model, start["state_dict"], cfg.init)
         options["init_sha256"] = start["sha256"]
@@ -353,8 +393,16 @@ def train_net(
                 f" {float(np.sum(weights[near]) / np.sum(weights)):.1%} of the draws"
                 f" ({float(np.mean(near)):.1%} without oversampling)"
             )
+    regions = None
+    if cfg.region_smooth_weight and step < cfg.steps:
+        regions = obstacle_regions(data.left, data.right, progress=progress)
     batches = _Batches(
-        data, cfg, hints, key=_KEY if start is None else _FINETUNE_KEY, weights=weights
+        data,
+        cfg,
+        hints,
+        key=_KEY if start is None else _FINETUNE_KEY,
+        weights=weights,
+        regions=regions,
     )
     load0 = os.getloadavg()[0]
     bar = tqdm(total=cfg.steps, initial=step, desc="train depth", unit="step", disable=not progress)
@@ -363,7 +411,7 @@ def train_net(
         for g in opt.param_groups:
             g["lr"] = cfg.lr * lr_factor(step, cfg.warmup_steps, cfg.steps)
         x, left, right, hint = batches.batch(step)
-        loss, parts = _loss(model, x, left, right, cfg, bf16, hint)
+        loss, parts = _loss(model, x, left, right, cfg, bf16, hint, batches.last_regions)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

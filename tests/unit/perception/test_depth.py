@@ -157,7 +157,7 @@ def test_the_loss_falls_in_a_few_training_steps():
         loss.backward()
         opt.step()
         losses.append(parts["total"])
-        assert set(parts) == {"total", "appearance", "smooth", "lr", "hint"}
+        assert set(parts) == {"total", "appearance", "smooth", "lr", "hint", "region"}
     assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:3])
     assert dataclasses.asdict(cfg)["smooth_weight"] == 0.1
 

@@ -335,3 +335,68 @@ def test_batches_with_weights_draw_only_the_weighted_pairs():
         _, lt, _, _ = batches.batch(step)
         for i in range(4):
             assert np.allclose(lt[i].numpy(), left[2].transpose(2, 0, 1) / 255.0)
+
+
+def test_region_smoothness_counts_only_neighbours_inside_the_region():
+    from hetnav.perception.depth_losses import region_smoothness
+
+    d = torch.zeros(1, 1, 4, 4)
+    d[0, 0, :, 2:] = 1.0  # a step between columns 1 and 2
+    inside = torch.zeros(1, 1, 4, 4, dtype=torch.bool)
+    inside[0, 0, :, 1:3] = True  # the region straddles the step: 4 horizontal pairs
+    assert float(region_smoothness(d, inside)) == pytest.approx(4 / 16)
+    left_only = torch.zeros_like(inside)
+    left_only[0, 0, :, :2] = True  # no pair of region pixels crosses the step
+    assert float(region_smoothness(d, left_only)) == 0.0
+    assert float(region_smoothness(d, torch.zeros_like(inside))) == 0.0
+
+
+def test_region_smoothness_adds_to_the_loss_only_with_regions_and_a_weight():
+    rng = np.random.default_rng(8)
+    h, w = 32, 64
+    left, right = _tensors(rng, 2, h, w, 4)
+    disps = [torch.rand(2, 2, h // 2**s, w // 2**s) * 0.05 for s in range(4)]
+    regions = torch.zeros(2, 2, h, w, dtype=torch.bool)
+    regions[:, :, 8:24, 16:48] = True
+    base, parts0 = monodepth_loss(disps, left, right)
+    off, _ = monodepth_loss(disps, left, right, regions=regions)
+    on, parts = monodepth_loss(disps, left, right, regions=regions, region_smooth_weight=1.0)
+    assert float(off) == float(base) and parts0["region"] == 0.0
+    assert parts["region"] > 0 and float(on) > float(base)
+    # the regions alone carry the term: none, and it is the plain loss again
+    none, _ = monodepth_loss(
+        disps, left, right, regions=torch.zeros_like(regions), region_smooth_weight=1.0
+    )
+    assert float(none) == pytest.approx(float(base))
+    with pytest.raises(ValueError, match="region_smooth_weight"):
+        DepthTrainConfig(region_smooth_weight=-1.0)
+
+
+def test_batches_mirror_and_swap_the_regions_with_the_pair():
+    from hetnav.perception.train_depth import DepthTrainData, _Batches
+
+    rng = np.random.default_rng(9)
+    h, w = 16, 32
+    pairs = [_pair(rng, h, w, 3) for _ in range(4)]
+    left = np.stack([p[0] for p in pairs])
+    right = np.stack([p[1] for p in pairs])
+    regions = np.zeros((4, 2, h, w), bool)
+    regions[:, 0, :, :5] = True  # left view: its leftmost columns; right view: none
+    data = DepthTrainData(left, right, left[:0], right[:0], {}, "0" * 64, {})
+    cfg = DepthTrainConfig(model=TINY, batch_size=4, colour_jitter=0.0)
+    batches = _Batches(data, cfg, regions=regions)
+    kinds = set()
+    for step in range(6):
+        _, lt, _, _ = batches.batch(step)
+        r = batches.last_regions
+        assert r is not None and r.shape == (4, 2, h, w)
+        for i in range(4):
+            img = lt[i].numpy()
+            flipped = not any(np.allclose(img, x.transpose(2, 0, 1) / 255.0) for x in left)
+            kinds.add(flipped)
+            if flipped:  # the mirrored left view is now the right one, its columns at the right
+                assert not r[i, 0].any() and bool(r[i, 1, :, -5:].all())
+                assert not r[i, 1, :, :-5].any()
+            else:
+                assert bool(r[i, 0, :, :5].all()) and not r[i, 1].any()
+    assert kinds == {True, False}
