@@ -118,7 +118,9 @@ def _to_tensor(a: np.ndarray) -> torch.Tensor:
 
 class _Batches:
     """Deterministic batches: ``batch(step)`` depends only on the seed and ``step``; returns
-    the net's normalised input and the pair in [0, 1], ``(N, 3, h, w)`` each."""
+    the net's normalised input and the pair in [0, 1], ``(N, 3, h, w)`` each, then the hints
+    and the obstacle regions, ``(N, 2, h, w)`` each or None. ``weights``: draw the pairs by
+    them (:class:`~hetnav.perception.training.WeightedSampler`) instead of once per epoch."""
 
     def __init__(
         self,
@@ -133,7 +135,6 @@ class _Batches:
         self.cfg = cfg
         self.hints = hints
         self.regions = regions
-        self.last_regions: torch.Tensor | None = None
         self.key = key
         self.sampler: EpochSampler | WeightedSampler = (
             EpochSampler(len(data.left), cfg.batch_size, cfg.seed, key)
@@ -143,10 +144,9 @@ class _Batches:
 
     def batch(
         self, step: int
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        """The net's input, the pair, and the hints (None without them); the batch's regions
-        (:func:`obstacle_regions`, mirrored and swapped with the pair) are left in
-        :attr:`last_regions`."""
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """The net's input, the pair, its hints and its obstacle regions
+        (:func:`obstacle_regions`), each of the last two None where the batches have none."""
         cfg = self.cfg
         b = cfg.batch_size
         idx = self.sampler.indices(step)
@@ -155,7 +155,7 @@ class _Batches:
         ls = np.empty((b, h, w, 3), np.float32)
         rs = np.empty((b, h, w, 3), np.float32)
         hs = np.empty((b, 2, h, w), np.float32) if self.hints is not None else None
-        rs_ = np.empty((b, 2, h, w), bool) if self.regions is not None else None
+        regs = np.empty((b, 2, h, w), bool) if self.regions is not None else None
         for i, k in enumerate(idx):
             left = self.data.left[k].astype(np.float32) / 255.0
             right = self.data.right[k].astype(np.float32) / 255.0
@@ -164,15 +164,19 @@ class _Batches:
                 left, right = right[:, ::-1], left[:, ::-1]
             ls[i], rs[i] = colour_jitter([left, right], rng, cfg.colour_jitter)
             if hs is not None and self.hints is not None:
-                hk = self.hints[k]
-                hs[i] = hk[::-1, :, ::-1] if flip else hk
-            if rs_ is not None and self.regions is not None:
-                rk = self.regions[k]
-                rs_[i] = rk[::-1, :, ::-1] if flip else rk
-        self.last_regions = torch.from_numpy(rs_) if rs_ is not None else None
+                hs[i] = _per_view(self.hints[k], flip)
+            if regs is not None and self.regions is not None:
+                regs[i] = _per_view(self.regions[k], flip)
         left_t, right_t = _to_tensor(ls), _to_tensor(rs)
         hints_t = torch.from_numpy(hs) if hs is not None else None
-        return normalise(left_t), left_t, right_t, hints_t
+        regions_t = torch.from_numpy(regs) if regs is not None else None
+        return normalise(left_t), left_t, right_t, hints_t, regions_t
+
+
+def _per_view(a: np.ndarray, flip: bool) -> np.ndarray:
+    """A pair's per-view array ``(2, h, w)`` (channel 0 the left view) as the augmented pair
+    sees it: with Godard's flip the views are mirrored and swapped."""
+    return a[::-1, :, ::-1] if flip else a
 
 
 def normalise(x01: torch.Tensor) -> torch.Tensor:
@@ -356,18 +360,17 @@ def train_net(
     model.train()
     model.to(memory_format=torch.channels_last)
     bf16 = cfg.bf16 and bf16_supported()
-    hints = None
+    hints = weights = None
     if cfg.depth_hints and step < cfg.steps:
         from hetnav.perception.depth_hints import stereo_hints
 
+        focal_ratio = float(data.camera["focal_px_input"]) / data.input_size[0]
+        baseline_m = float(data.camera["baseline_m"])
         hints = stereo_hints(data.left, data.right, cfg.model.max_disparity, progress=progress)
         if cfg.hint_near_m > 0:
             from hetnav.perception.depth_hints import near_hints
 
-            focal_ratio = float(data.camera["focal_px_input"]) / data.input_size[0]
-            hints = near_hints(
-                hints, focal_ratio, float(data.camera["baseline_m"]), cfg.hint_near_m
-            )
+            hints = near_hints(hints, focal_ratio, baseline_m, cfg.hint_near_m)
         if cfg.hint_beyond_cap:
             from hetnav.perception.depth_hints import beyond_cap_hints
 
@@ -376,23 +379,19 @@ def train_net(
             )
             hints = beyond_cap_hints(hints, wide, cfg.model.max_disparity)
             del wide
-    weights = None
-    if hints is not None and cfg.near_oversample:
-        from hetnav.perception.depth_hints import near_shares
+        if cfg.near_oversample:
+            from hetnav.perception.depth_hints import near_shares
 
-        focal_ratio = float(data.camera["focal_px_input"]) / data.input_size[0]
-        shares = near_shares(
-            hints, focal_ratio, float(data.camera["baseline_m"]), cfg.near_oversample_m
-        )
-        weights = 1.0 + cfg.near_oversample * shares
-        if progress:
-            near = shares > 0
-            tqdm.write(
-                f"near oversampling: {int(np.sum(near))} of {len(shares)} pairs have hints"
-                f" within {cfg.near_oversample_m} m; they make"
-                f" {float(np.sum(weights[near]) / np.sum(weights)):.1%} of the draws"
-                f" ({float(np.mean(near)):.1%} without oversampling)"
-            )
+            shares = near_shares(hints, focal_ratio, baseline_m, cfg.near_oversample_m)
+            weights = 1.0 + cfg.near_oversample * shares
+            if progress:
+                near = shares > 0
+                tqdm.write(
+                    f"near oversampling: {int(np.sum(near))} of {len(shares)} pairs have hints"
+                    f" within {cfg.near_oversample_m} m; they make"
+                    f" {float(np.sum(weights[near]) / np.sum(weights)):.1%} of the draws"
+                    f" ({float(np.mean(near)):.1%} without oversampling)"
+                )
     regions = None
     if cfg.region_smooth_weight and step < cfg.steps:
         regions = obstacle_regions(data.left, data.right, progress=progress)
@@ -410,8 +409,8 @@ def train_net(
     while step < cfg.steps:
         for g in opt.param_groups:
             g["lr"] = cfg.lr * lr_factor(step, cfg.warmup_steps, cfg.steps)
-        x, left, right, hint = batches.batch(step)
-        loss, parts = _loss(model, x, left, right, cfg, bf16, hint, batches.last_regions)
+        x, left, right, hint, regions_t = batches.batch(step)
+        loss, parts = _loss(model, x, left, right, cfg, bf16, hint, regions_t)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -192,7 +192,7 @@ def test_batches_mirror_and_swap_the_hints_with_the_pair():
     batches = _Batches(data, cfg, stereo_hints(left, right, 0.3))
     flipped = 0
     for step in range(4):
-        _, lt, rt, ht = batches.batch(step)
+        _, lt, rt, ht, _ = batches.batch(step)
         for i in range(6):
             hl = torch.nan_to_num(ht[i : i + 1, :1])
             v = torch.isfinite(ht[i : i + 1, :1])
@@ -332,7 +332,7 @@ def test_batches_with_weights_draw_only_the_weighted_pairs():
     cfg = DepthTrainConfig(model=TINY, batch_size=4, colour_jitter=0.0, hflip=False)
     batches = _Batches(data, cfg, weights=np.array([0.0, 0.0, 1.0, 0.0]))
     for step in range(3):
-        _, lt, _, _ = batches.batch(step)
+        _, lt, _, _, _ = batches.batch(step)
         for i in range(4):
             assert np.allclose(lt[i].numpy(), left[2].transpose(2, 0, 1) / 255.0)
 
@@ -387,8 +387,7 @@ def test_batches_mirror_and_swap_the_regions_with_the_pair():
     batches = _Batches(data, cfg, regions=regions)
     kinds = set()
     for step in range(6):
-        _, lt, _, _ = batches.batch(step)
-        r = batches.last_regions
+        _, lt, _, _, r = batches.batch(step)
         assert r is not None and r.shape == (4, 2, h, w)
         for i in range(4):
             img = lt[i].numpy()
