@@ -216,6 +216,7 @@ def _bad_files(work: Path) -> list[tuple[list[str], Path]]:
         ),
         (["eval", "seg", "--weights", str(weights)], weights),
         (["eval", "depth", "--weights", str(weights)], weights),
+        (["eval", "depth-ceiling", "--init", str(weights)], weights),
         (["plan", str(yaml_map), "--start", "0,0", "--goal", "1,1"], yaml_map),
         (
             [

@@ -35,6 +35,7 @@ EVALS: dict[str, str] = {
     "localization": "hetnav.localization.evaluate",
     "seg": "hetnav.perception.evaluate_seg",
     "depth": "hetnav.perception.evaluate_depth",
+    "depth-ceiling": "hetnav.perception.depth_ceiling",
     "episodes": "hetnav.episode_eval",
 }
 

@@ -161,6 +161,30 @@ def test_train_noise_calibrates_the_noise_model_to_the_weights(tiny_stereo, tmp_
     assert again.read_bytes() == out.read_bytes()  # a failed run leaves the file as it was
 
 
+def test_the_depth_ceiling_fits_a_copy_to_ground_truth_and_writes_nothing(
+    tiny_stereo, tmp_path, cli
+):
+    """``hetnav eval depth-ceiling`` measures the net fitted to ground truth on train and test
+    pairs, the same each run, and leaves no weights behind."""
+    before = sorted(p.name for p in tiny_stereo.rglob("*"))
+    argv = ["eval", "depth-ceiling", "--data", str(tiny_stereo), "--steps", "2", "--fresh"]
+    argv += ["--encoder", "4,8,8,8,8", "--decoder", "8,8,8,4,4", "--batch-size", "2"]
+    argv += ["--threads", "1", "--no-progress", "--out", str(tmp_path / "out")]
+    figures = []
+    for name in ("a.json", "b.json"):
+        rc, text, _ = cli(*argv, "--json", str(tmp_path / name))
+        assert rc == 0 and "fitted to the ground-truth depth" in text
+        figures.append(json.loads((tmp_path / name).read_text()))
+    for f in figures:
+        f.pop("fit_s")
+    assert figures[0] == figures[1]
+    keys = {f"{s}_{k}" for s in ("train", "test") for k in ("abs_rel", "delta1", "rmse_m")}
+    keys |= {"train_obstacle_mae_1m", "test_obstacle_mae_1m", "steps", "parameters"}
+    assert keys <= set(figures[0]) and figures[0]["steps"] == 2 and figures[0]["fresh"]
+    assert sorted(p.name for p in tiny_stereo.rglob("*")) == before
+    assert not list((tmp_path / "out").glob("*.pt"))
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
@@ -179,6 +203,16 @@ def test_train_noise_calibrates_the_noise_model_to_the_weights(tiny_stereo, tmp_
         (["train", "depth", "--data", "{tmp}/typo"], "typo: no stereo data set there"),
         (["data", "stereo", "--out", "{tmp}/d", "--splits", "nope"], "unknown split 'nope'"),
         (["eval", "depth", "--limit", "0"], "--limit must be >= 1"),
+        (["eval", "depth-ceiling", "--encoder", "8,8,8,8,8"], "--encoder and --decoder need"),
+        (
+            ["eval", "depth-ceiling", "--fresh", "--encoder", "8,8"],
+            "--encoder: expected five positive integers",
+        ),
+        (["eval", "depth-ceiling", "--data", "{tmp}/typo"], "typo/manifest.json: no data set"),
+        (
+            ["eval", "depth-ceiling", "--init", "{tmp}/missing.pt"],
+            "missing.pt: model weights not found",
+        ),
     ],
 )
 def test_one_line_errors(argv, message, tmp_path, cli):
