@@ -174,10 +174,8 @@ def run(args: argparse.Namespace):
         raise UsageError("--encoder and --decoder need --fresh")
     init = Path(args.init) if args.init else depth_weights()
     blob = load_blob(init, FORMAT, FORMAT_VERSION, _REQUIRED)
-    try:
-        mcfg = DepthModelConfig(**blob["model_config"])
-    except (TypeError, ValueError) as exc:
-        raise UsageError(f"{init}: bad model_config: {exc}") from None
+    start = DepthModel(blob, str(init))  # checks the file's camera, sizes and architecture
+    mcfg = DepthModelConfig(**blob["model_config"])
     if args.fresh:
         mcfg = dataclasses.replace(
             mcfg, encoder=encoder or mcfg.encoder, decoder=decoder or mcfg.decoder
@@ -195,14 +193,13 @@ def run(args: argparse.Namespace):
         load_state(net, blob["state_dict"], str(init))
     train = load_stereo(data, "train", truth=True, progress=progress)
     assert train.depth is not None and train.labels is not None
-    focal_ratio = float(blob["camera"]["focal_px_input"]) / float(blob["input_size"][0])
-    baseline = float(blob["camera"]["baseline_m"])
     size = (int(train.left.shape[2]), int(train.left.shape[1]))
-    if tuple(int(v) for v in blob["input_size"]) != size:
+    if start.input_size != size:
         raise UsageError(
-            f"{data}: pairs are {size[0]}x{size[1]}, {init} takes {blob['input_size']}"
+            f"{data}: pairs are {size[0]}x{size[1]}, {init} takes "
+            f"{start.input_size[0]}x{start.input_size[1]}"
         )
-    disp, valid = truth_disparity(train.depth, size, focal_ratio, baseline)
+    disp, valid = truth_disparity(train.depth, size, start.focal_ratio, start.baseline_m)
     t0 = time.perf_counter()
     losses = fit_to_truth(
         net,
