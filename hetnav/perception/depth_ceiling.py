@@ -109,20 +109,9 @@ def _widths(option: str, text: str | None) -> tuple[int, ...] | None:
     return v
 
 
-def _positive(kind):
-    def parse(text: str):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if v <= 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-        return v
-
-    return parse
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from hetnav.perception.cli import _pos_int
+
     p.add_argument(
         "--data",
         default=str(Path(".cache") / "stereo-data"),
@@ -143,14 +132,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--encoder", help="with --fresh: five encoder widths, e.g. 16,24,40,64,96")
     p.add_argument("--decoder", help="with --fresh: five decoder widths, e.g. 48,32,24,12,8")
-    p.add_argument("--steps", type=_positive(int), default=1500, help="default 1500")
-    p.add_argument("--lr", type=_positive(float), default=3e-4, help="default 3e-4")
-    p.add_argument("--batch-size", type=_positive(int), default=8, help="default 8")
+    p.add_argument("--steps", type=_pos_int, default=1500, help="default 1500")
+    p.add_argument("--lr", type=float, default=3e-4, help="default 3e-4")
+    p.add_argument("--batch-size", type=_pos_int, default=8, help="default 8")
     p.add_argument("--seed", type=int, default=0, help="default 0")
-    p.add_argument("--limit", type=_positive(int), help="measure the first N test pairs only")
-    p.add_argument(
-        "--threads", type=_positive(int), default=2, help="torch CPU threads (default 2)"
-    )
+    p.add_argument("--limit", type=int, help="measure the first N test pairs only")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -164,10 +151,14 @@ def run(args: argparse.Namespace):
     from hetnav.perception.depth import _REQUIRED, FORMAT, FORMAT_VERSION, DepthModel
     from hetnav.perception.depth import default_weights_path as depth_weights
     from hetnav.perception.evaluate_depth import MAE_1M_TARGET, evaluate
+    from hetnav.perception.evaluate_seg import check_options
     from hetnav.perception.model_io import load_blob, load_state
     from hetnav.perception.stereo_data import load_stereo, read_stereo_manifest
     from hetnav.perception.train_depth import build_net
 
+    check_options(args)
+    if not args.lr > 0:
+        raise UsageError(f"--lr must be > 0, got {args.lr}")
     encoder = _widths("--encoder", args.encoder)
     decoder = _widths("--decoder", args.decoder)
     if (encoder or decoder) and not args.fresh:

@@ -254,8 +254,9 @@ def check_options(args: argparse.Namespace) -> None:
         raise UsageError(f"--limit must be >= 1, got {args.limit}")
     if args.threads < 1:
         raise UsageError(f"--threads must be >= 1, got {args.threads}")
-    if args.figure and Path(args.figure).suffix.lower() != ".png":
-        raise UsageError(f"--figure {args.figure}: must end in .png")
+    figure = getattr(args, "figure", None)
+    if figure and Path(figure).suffix.lower() != ".png":
+        raise UsageError(f"--figure {figure}: must end in .png")
 
 
 def run(args: argparse.Namespace):

@@ -204,6 +204,8 @@ def test_the_depth_ceiling_fits_a_copy_to_ground_truth_and_writes_nothing(
         (["data", "stereo", "--out", "{tmp}/d", "--splits", "nope"], "unknown split 'nope'"),
         (["eval", "depth", "--limit", "0"], "--limit must be >= 1"),
         (["eval", "depth-ceiling", "--encoder", "8,8,8,8,8"], "--encoder and --decoder need"),
+        (["eval", "depth-ceiling", "--limit", "0"], "--limit must be >= 1"),
+        (["eval", "depth-ceiling", "--lr", "0"], "--lr must be > 0"),
         (
             ["eval", "depth-ceiling", "--fresh", "--encoder", "8,8"],
             "--encoder: expected five positive integers",
