@@ -288,8 +288,14 @@ class _Local:
         running: dict[Any, Any] = {}
         while pending or running:
             while pending and len(running) < 2 * self.workers:
-                it = pending.pop(0)
-                running[self.ex.submit(fn, it, *extra)] = it
+                try:
+                    fut = self.ex.submit(fn, pending[0], *extra)
+                except BrokenProcessPool:  # a worker died, say to a SIGINT as it started
+                    if running:
+                        break  # those in flight report it below, and the pool is rebuilt
+                    self._renew_pool()  # none in flight: no episode was lost
+                    continue
+                running[fut] = pending.pop(0)
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             broken = False
             for fut in done:
@@ -308,8 +314,12 @@ class _Local:
                 for it in list(running.values()):
                     yield it, None, "the worker process died"
                 running.clear()
-                self.ex.shutdown(wait=False, cancel_futures=True)
-                self._new_pool()
+                self._renew_pool()
+
+    def _renew_pool(self) -> None:
+        assert self.ex is not None
+        self.ex.shutdown(wait=False, cancel_futures=True)
+        self._new_pool()
 
 
 def _probe(address: str, timeout_s: float = 5.0) -> None:

@@ -214,6 +214,49 @@ def test_a_dead_worker_is_reported_and_the_pool_rebuilt(tmp_path):
     assert done == set("abcd")
 
 
+class _BreaksOnSubmit:
+    """A stand-in pool that breaks as the real one does when a worker dies between two
+    submissions: the futures in flight fail with BrokenProcessPool and ``submit`` raises it.
+    It breaks at submission ``at`` (counted from 1); until then results are set at once,
+    except for the submissions listed in ``hold``, which wait for the break."""
+
+    def __init__(self, at: int | None, hold: tuple[int, ...] = ()) -> None:
+        self.at, self.hold, self.n, self.held = at, hold, 0, []
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+        from concurrent.futures.process import BrokenProcessPool
+
+        self.n += 1
+        if self.n == self.at:
+            for f in self.held:
+                f.set_exception(BrokenProcessPool("a child process terminated abruptly"))
+            raise BrokenProcessPool("a child process terminated abruptly")
+        fut = Future()
+        if self.n in self.hold:
+            self.held.append(fut)
+        else:
+            fut.set_result(fn(*args))
+        return fut
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        pass
+
+
+@pytest.mark.parametrize(("hold", "lost"), [((), set()), ((1,), {"a"})])
+def test_a_pool_that_breaks_between_submissions_is_rebuilt(hold, lost):
+    """A worker killed as it starts (a SIGINT before it ignores them) breaks the pool before
+    any episode reports it: the next ``submit`` raises. With nothing in flight no episode is
+    lost; with some in flight, those are reported as died; either way the rest run."""
+    pool = _Local(2)
+    pool.ex = _BreaksOnSubmit(at=2 if hold else 1, hold=hold)
+    pool._new_pool = lambda: setattr(pool, "ex", _BreaksOnSubmit(at=None))
+    got = list(pool.map_unordered(str.upper, list("abcd"), ()))
+    assert sorted(it for it, _, _ in got) == list("abcd")
+    assert {it for it, _, why in got if why} == lost
+    assert all(res == it.upper() for it, res, why in got if not why)
+
+
 def test_a_truncated_last_line_is_repaired_on_resume(reference, tmp_path):
     path, want = reference
     out = tmp_path / "cut"
