@@ -13,10 +13,11 @@ never reads ground truth.
 
 The loss per scale is the mean ``|log d - log d*|`` over the pixels with truth, where ``d`` is
 the scale's left disparity upsampled (bilinear) to the input size and ``d* = (f / W) b / Z``
-the true disparity of the depth ``Z`` resampled (nearest) to that size. Adam, a constant
-learning rate, no augmentation; batches drawn as in ``hetnav train depth`` (seeded, epoch
-permutations). The fitted net is measured with the geometric conversion and without
-post-processing.
+the true disparity of the depth ``Z`` resampled (nearest) to that size. Adam with, by default,
+the training's schedule (:func:`~hetnav.perception.training.lr_factor`: linear warm-up, then
+cosine decay to 1 % of the rate; ``--schedule constant`` holds the rate, as stop 40 measured),
+no augmentation; batches drawn as in ``hetnav train depth`` (seeded, epoch permutations).
+The fitted net is measured with the geometric conversion and without post-processing.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ __all__ = ["add_arguments", "fit_to_truth", "run", "truth_disparity"]
 
 _KEY = 23  # batch stream of the ceiling fit, apart from hetnav train depth's
 EVAL_TRAIN_PAIRS = 200  # training pairs measured (the first ones of the split)
+SCHEDULES = ("cosine", "constant")
 
 
 def truth_disparity(
@@ -61,23 +63,31 @@ def fit_to_truth(
     lr: float = 3e-4,
     batch_size: int = 8,
     seed: int = 0,
+    schedule: str = "cosine",
+    warmup_steps: int = 50,
     progress: bool = False,
 ) -> list[float]:
     """Train ``net`` (a :class:`~hetnav.perception.nets.MonodepthNet`) in place for ``steps``
     on images ``left (N, h, w, 3) uint8`` against true disparities ``disp (N, h, w)`` where
-    ``valid``; returns the loss of every step."""
+    ``valid``; returns the loss of every step. ``schedule`` is ``"cosine"`` (warm-up over
+    ``warmup_steps``, then cosine decay, as ``hetnav train depth``) or ``"constant"``."""
     import torch
     import torch.nn.functional as F
     from tqdm import tqdm
 
     from hetnav.perception.train_depth import _to_tensor, normalise
-    from hetnav.perception.training import EpochSampler
+    from hetnav.perception.training import EpochSampler, lr_factor
 
+    if schedule not in SCHEDULES:
+        raise ValueError(f"schedule must be one of {SCHEDULES}, got {schedule!r}")
     sampler = EpochSampler(len(left), batch_size, seed, _KEY)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     net.train()
     losses = []
     for step in tqdm(range(steps), desc="fit to ground truth", disable=not progress):
+        if schedule == "cosine":
+            for g in opt.param_groups:
+                g["lr"] = lr * lr_factor(step, warmup_steps, steps)
         k = np.sort(sampler.indices(step))
         x = normalise(_to_tensor(left[k].astype(np.float32) / 255.0))
         target = torch.from_numpy(disp[k])[:, None]
@@ -133,7 +143,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--encoder", help="with --fresh: five encoder widths, e.g. 16,24,40,64,96")
     p.add_argument("--decoder", help="with --fresh: five decoder widths, e.g. 48,32,24,12,8")
     p.add_argument("--steps", type=_pos_int, default=1500, help="default 1500")
-    p.add_argument("--lr", type=float, default=3e-4, help="default 3e-4")
+    p.add_argument("--lr", type=float, default=3e-4, help="peak learning rate (default 3e-4)")
+    p.add_argument(
+        "--schedule",
+        choices=SCHEDULES,
+        default="cosine",
+        help="cosine: 50 warm-up steps, then cosine decay to 1 %% (default); constant: the "
+        "rate throughout",
+    )
     p.add_argument("--batch-size", type=_pos_int, default=8, help="default 8")
     p.add_argument("--seed", type=int, default=0, help="default 0")
     p.add_argument("--limit", type=int, help="measure the first N test pairs only")
@@ -201,6 +218,7 @@ def run(args: argparse.Namespace):
         lr=args.lr,
         batch_size=args.batch_size,
         seed=args.seed,
+        schedule=args.schedule,
         progress=progress,
     )
     fit_s = time.perf_counter() - t0
@@ -243,6 +261,7 @@ def run(args: argparse.Namespace):
     res.figures.update(
         {
             "steps": args.steps,
+            "schedule": args.schedule,
             "fresh": bool(args.fresh),
             "parameters": int(sum(p.numel() for p in net.parameters())),
             "final_loss": float(np.mean(losses[-50:])),
@@ -252,8 +271,9 @@ def run(args: argparse.Namespace):
     res.notes.append(
         f"{'a new net' if args.fresh else init.name} (encoder {list(mcfg.encoder)}, decoder "
         f"{list(mcfg.decoder)}, {res.figures['parameters']} parameters) fitted to the ground-truth "
-        f"depth of the {len(train)} train pairs of {data} for {args.steps} steps ({fit_s / 60:.1f} "
-        f"min; mean loss of the last 50 steps {res.figures['final_loss']:.4f}); measured on the "
+        f"depth of the {len(train)} train pairs of {data} for {args.steps} steps ({args.schedule} "
+        f"learning rate from {args.lr:g}; {fit_s / 60:.1f} min; mean loss of the last 50 "
+        f"steps {res.figures['final_loss']:.4f}); measured on the "
         f"first {n_train} train pairs and {len(test)} test pairs, geometric conversion, no "
         "post-processing. A diagnostic of what the net can represent: the fitted net is never "
         "written."

@@ -72,6 +72,7 @@ def test_generator_params_from_the_command_line(tmp_path, cli):
         (["worlds", "check", "missing.json"], "missing.json: (file): no such file"),
         (["bench", "sensors", "--repeat", "0"], "--repeat must be >= 1"),
         (["nonsense"], "invalid choice: 'nonsense'"),
+        (["eval", "depth-ceiling", "--schedule", "linear"], "invalid choice: 'linear'"),
     ],
 )
 def test_errors_are_one_line_exit_2(tmp_path, monkeypatch, capsys, argv, message):

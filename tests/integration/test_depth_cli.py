@@ -181,6 +181,7 @@ def test_the_depth_ceiling_fits_a_copy_to_ground_truth_and_writes_nothing(
     keys = {f"{s}_{k}" for s in ("train", "test") for k in ("abs_rel", "delta1", "rmse_m")}
     keys |= {"train_obstacle_mae_1m", "test_obstacle_mae_1m", "steps", "parameters"}
     assert keys <= set(figures[0]) and figures[0]["steps"] == 2 and figures[0]["fresh"]
+    assert figures[0]["schedule"] == "cosine"
     assert sorted(p.name for p in tiny_stereo.rglob("*")) == before
     assert not list((tmp_path / "out").glob("*.pt"))
 

@@ -40,3 +40,40 @@ def test_fitting_to_truth_lowers_the_loss_and_is_repeatable():
     assert np.mean(losses[-5:]) < 0.7 * np.mean(losses[:5])
     _, again = fit()
     assert again == losses
+
+
+@pytest.mark.parametrize("schedule", ["cosine", "constant"])
+def test_the_fit_follows_its_learning_rate_schedule(schedule, monkeypatch):
+    """Each step's rate is the peak rate times the training's warm-up and cosine factor, or
+    the peak rate throughout."""
+    from hetnav.perception.training import lr_factor
+
+    rates: list[float] = []
+
+    class Recording(torch.optim.Adam):
+        def step(self, closure=None):
+            rates.append(self.param_groups[0]["lr"])
+            return super().step(closure)
+
+    monkeypatch.setattr(torch.optim, "Adam", Recording)
+    left = np.full((2, 32, 64, 3), 128, np.uint8)
+    disp = np.full((2, 32, 64), 0.05, np.float32)
+    net = MonodepthNet((4, 4, 4, 4, 4), (4, 4, 4, 4, 4))
+    fit_to_truth(
+        net,
+        left,
+        disp,
+        disp > 0,
+        steps=12,
+        lr=1e-3,
+        batch_size=1,
+        schedule=schedule,
+        warmup_steps=3,
+    )
+    if schedule == "cosine":
+        expected = [1e-3 * lr_factor(s, 3, 12) for s in range(12)]
+    else:
+        expected = [1e-3] * 12
+    assert rates == pytest.approx(expected, rel=1e-12)
+    with pytest.raises(ValueError, match="schedule must be one of"):
+        fit_to_truth(net, left, disp, disp > 0, steps=1, schedule="linear")
