@@ -36,6 +36,7 @@ __all__ = ["add_arguments", "fit_to_truth", "run", "truth_disparity"]
 _KEY = 23  # batch stream of the ceiling fit, apart from hetnav train depth's
 EVAL_TRAIN_PAIRS = 200  # training pairs measured (the first ones of the split)
 SCHEDULES = ("cosine", "constant")
+WARMUP_STEPS = 50  # of the cosine schedule, as the fine-tunings of hetnav train depth
 
 
 def truth_disparity(
@@ -64,7 +65,7 @@ def fit_to_truth(
     batch_size: int = 8,
     seed: int = 0,
     schedule: str = "cosine",
-    warmup_steps: int = 50,
+    warmup_steps: int = WARMUP_STEPS,
     progress: bool = False,
 ) -> list[float]:
     """Train ``net`` (a :class:`~hetnav.perception.nets.MonodepthNet`) in place for ``steps``
@@ -148,8 +149,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--schedule",
         choices=SCHEDULES,
         default="cosine",
-        help="cosine: 50 warm-up steps, then cosine decay to 1 %% (default); constant: the "
-        "rate throughout",
+        help=f"cosine: {WARMUP_STEPS} warm-up steps, then cosine decay to 1 %% (default); "
+        "constant: the rate throughout",
     )
     p.add_argument("--batch-size", type=_pos_int, default=8, help="default 8")
     p.add_argument("--seed", type=int, default=0, help="default 0")
