@@ -163,7 +163,6 @@ class NavEnv:
         return obs, 0.0, terminated, bool(truncated), info
 
     def close(self) -> None:
-        self.scene.close()
         self.client.close()
 
     def __enter__(self) -> NavEnv:

@@ -95,7 +95,6 @@ class Scene:
     def __init__(self, client: BulletClient, spec: WorldSpec) -> None:
         self.client = client
         self.spec = spec
-        self._tmp = tempfile.TemporaryDirectory(prefix="hetnav-tex-")
         self._textures: dict[str, int] = {}
         self._labels: dict[int, int] = {}
         self._instances: dict[int, int] = {}
@@ -114,9 +113,13 @@ class Scene:
     def texture(self, t: TextureSpec) -> int:
         key = texture_key(t)
         if key not in self._textures:
-            path = Path(self._tmp.name) / f"{key}.png"
-            cv2.imwrite(str(path), render_texture(t)[:, :, ::-1])
-            self._textures[key] = self.client.call(p.loadTexture, str(path))
+            # PyBullet loads a texture only from a file, and keeps it in memory once loaded:
+            # the file lives just for the call, so nothing is left behind in the temporary
+            # folder by a process that never closes its scene (a pool worker, a killed run)
+            with tempfile.TemporaryDirectory(prefix="hetnav-tex-") as tmp:
+                path = Path(tmp) / f"{key}.png"
+                cv2.imwrite(str(path), render_texture(t)[:, :, ::-1])
+                self._textures[key] = self.client.call(p.loadTexture, str(path))
         return self._textures[key]
 
     # -- static bodies ----------------------------------------------------------------------
@@ -355,6 +358,3 @@ class Scene:
         lut_i = np.append(self._lut_instance, np.int32(-1))
         idx = np.where((seg >= 0) & (seg < len(self._lut_label)), seg, -1)
         return lut_l[idx], lut_i[idx]
-
-    def close(self) -> None:
-        self._tmp.cleanup()

@@ -143,3 +143,17 @@ def test_clients_are_independent_and_closed():
     b.close()
     with pytest.raises(SimulationError, match="closed"):
         _ = b.client.id
+
+
+def test_textures_leave_no_files_behind_even_unclosed(monkeypatch, tmp_path):
+    # an environment that is never closed (a pool worker that exits, a killed run) must not
+    # leave its textures in the temporary folder: they are loaded and their files removed
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    env = NavEnv(generate("office", 2))
+    assert env.scene._textures, "the world has textures"
+    obs, _ = env.reset(seed=0)
+    assert obs["image"].rgb.std() > 0
+    assert list(tmp_path.iterdir()) == []
+    env.close()
