@@ -244,6 +244,10 @@ def _worker_init() -> None:
             os._exit(1)
 
 
+# pools rebuilt in a row that broke before accepting any episode, before the rest are given up
+_FRESH_BREAKS_MAX = 3
+
+
 class _Local:
     """Episodes in this process (one worker) or a spawn pool of worker processes."""
 
@@ -276,7 +280,9 @@ class _Local:
         self, fn: Callable, items: list, extra: tuple
     ) -> Iterable[tuple[Any, Any, str | None]]:
         """``(item, result, None)`` as each finishes, or ``(item, None, why)`` for an item
-        whose worker process died (the pool is then rebuilt for the rest)."""
+        whose worker process died (the pool is then rebuilt for the rest). Should
+        :data:`_FRESH_BREAKS_MAX` new pools in a row break before accepting an item, every
+        item left comes back as failed rather than the pool being rebuilt for ever."""
         if self.ex is None:
             for it in items:
                 yield it, fn(it, *extra), None
@@ -286,6 +292,7 @@ class _Local:
 
         pending = list(items)
         running: dict[Any, Any] = {}
+        fresh_breaks = 0  # fresh pools in a row that broke before taking an episode
         while pending or running:
             while pending and len(running) < 2 * self.workers:
                 try:
@@ -293,8 +300,14 @@ class _Local:
                 except BrokenProcessPool:  # a worker died, say to a SIGINT as it started
                     if running:
                         break  # those in flight report it below, and the pool is rebuilt
+                    fresh_breaks += 1
+                    if fresh_breaks >= _FRESH_BREAKS_MAX:  # no pool starts here: give up
+                        for it in pending:
+                            yield it, None, "the worker pool broke as each new one started"
+                        return
                     self._renew_pool()  # none in flight: no episode was lost
                     continue
+                fresh_breaks = 0
                 running[fut] = pending.pop(0)
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             broken = False

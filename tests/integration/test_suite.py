@@ -257,6 +257,24 @@ def test_a_pool_that_breaks_between_submissions_is_rebuilt(hold, lost):
     assert all(res == it.upper() for it, res, why in got if not why)
 
 
+def test_a_pool_that_breaks_every_time_gives_up_instead_of_looping():
+    """If every new pool broke at its first submission, rebuilding it would never end: after
+    a few fresh pools in a row, the episodes left are reported as failed, none lost."""
+    pool = _Local(2)
+    built = []
+
+    def rebuild():
+        built.append(1)
+        pool.ex = _BreaksOnSubmit(at=1)
+
+    pool.ex = _BreaksOnSubmit(at=1)
+    pool._new_pool = rebuild
+    got = list(pool.map_unordered(str.upper, list("abc"), ()))
+    assert sorted(it for it, _, _ in got) == list("abc")
+    assert all(res is None and "broke" in why for _, res, why in got)
+    assert len(built) == 2  # the first pool and two rebuilt ones broke: three in a row
+
+
 def test_a_truncated_last_line_is_repaired_on_resume(reference, tmp_path):
     path, want = reference
     out = tmp_path / "cut"
