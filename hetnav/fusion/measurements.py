@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -307,13 +308,9 @@ def camera_objects(
     plane = T_base_lidar[2, 3]
     out = []
     d_all = np.asarray(depth)
-    sel = (inst >= 0) & (d_all > 0) & np.isfinite(d_all)
-    v, u = np.nonzero(sel)
+    v, u, ids = _obstacle_pixels(inst, d_all)
     if not len(v):
         return out
-    ids = inst[v, u]
-    order = np.argsort(ids, kind="stable")
-    v, u, ids = v[order], u[order], ids[order]
     # every obstacle pixel back-projected at once (Eq. 6), then split per instance
     cam = back_project(np.stack([u, v], axis=-1), d_all[v, u], intrinsics)
     world = transform_points(T_world_camera, cam)
@@ -355,6 +352,49 @@ def camera_objects(
             )
         )
     return out
+
+
+def _obstacle_pixels(inst: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Rows, columns and instances ``(N,)`` of the pixels of ``inst >= 0`` with a finite
+    positive depth, grouped by instance (ascending) and in raster order within each: what a
+    stable sort of ``np.nonzero``'s pixels by instance gives, by one counting pass."""
+    inst = np.ascontiguousarray(inst)
+    if inst.dtype.kind not in "iu":
+        raise ValueError(f"instances must be integers, got {inst.dtype}")
+    depth = np.ascontiguousarray(depth)
+    if depth.shape != inst.shape:
+        raise ValueError(f"depth {depth.shape} and instances {inst.shape} differ in shape")
+    top = int(inst.max(initial=-1))
+    return _pixels_by_instance(inst.astype(np.int64, copy=False), depth, top + 1)
+
+
+@numba.njit(cache=True)
+def _pixels_by_instance(
+    inst: np.ndarray, depth: np.ndarray, n_ids: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    h, w = inst.shape
+    count = np.zeros(n_ids + 1, dtype=np.int64)
+    for r in range(h):
+        for c in range(w):
+            i = inst[r, c]
+            d = depth[r, c]
+            if i >= 0 and d > 0 and np.isfinite(d):
+                count[i + 1] += 1
+    for i in range(n_ids):
+        count[i + 1] += count[i]
+    n = count[n_ids]
+    v = np.empty(n, dtype=np.int64)
+    u = np.empty(n, dtype=np.int64)
+    ids = np.empty(n, dtype=inst.dtype)
+    for r in range(h):
+        for c in range(w):
+            i = inst[r, c]
+            d = depth[r, c]
+            if i >= 0 and d > 0 and np.isfinite(d):
+                j = count[i]
+                v[j], u[j], ids[j] = r, c, i
+                count[i] += 1
+    return v, u, ids
 
 
 #: rows above an object's lowest pixel in a column at which its floor contact is taken
@@ -407,6 +447,48 @@ RIM_JUMP_PX = 2
 RIM_RUN_SHARE = 0.6
 
 
+@numba.njit(cache=True)
+def _rim_columns(
+    u: np.ndarray, v: np.ndarray, label: int, inst: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One object's columns ``(C,)`` ascending, the row of its lowest (largest ``v``) and
+    highest pixel in each, and for each of the two rims whether the two rows beyond it are
+    inside the image and hold no other obstacle (``inst`` below 0 or ``label``)."""
+    h, w = inst.shape
+    low = np.full(w, -1, dtype=np.int64)
+    high = np.full(w, h, dtype=np.int64)
+    for i in range(len(u)):
+        c = u[i]
+        if v[i] > low[c]:
+            low[c] = v[i]
+        if v[i] < high[c]:
+            high[c] = v[i]
+    n = 0
+    for c in range(w):
+        if low[c] >= 0:
+            n += 1
+    cols = np.empty(n, dtype=np.int64)
+    lo = np.empty(n, dtype=np.int64)
+    hi = np.empty(n, dtype=np.int64)
+    ok_lo = np.ones(n, dtype=np.bool_)
+    ok_hi = np.ones(n, dtype=np.bool_)
+    j = 0
+    for c in range(w):
+        if low[c] < 0:
+            continue
+        cols[j], lo[j], hi[j] = c, low[c], high[c]
+        for k in (1, 2):
+            for row, ok in ((low[c] + k, ok_lo), (high[c] - k, ok_hi)):
+                if row < 0 or row >= h:
+                    ok[j] = False
+                else:
+                    lab = inst[row, c]
+                    if lab >= 0 and lab != label:
+                        ok[j] = False
+        j += 1
+    return cols, lo, hi, ok_lo, ok_hi
+
+
 def _rim_rays(
     u: np.ndarray,
     v: np.ndarray,
@@ -416,22 +498,12 @@ def _rim_rays(
     T_world_camera: np.ndarray,
 ) -> tuple[RimRays | None, RimRays | None]:
     """``CameraObject.rims`` of one object's pixels ``(u, v)``."""
-    h = inst.shape[0]
-    cols, at = np.unique(u, return_inverse=True)
-    low = np.full(len(cols), -1, dtype=np.int64)
-    high = np.full(len(cols), h, dtype=np.int64)
-    np.maximum.at(low, at, v)
-    np.minimum.at(high, at, v)
+    cols, low, high, ok_low, ok_high = _rim_columns(
+        np.asarray(u, dtype=np.int64), np.asarray(v, dtype=np.int64), int(label), inst
+    )
     o = T_world_camera[:3, 3]
     out: list[RimRays | None] = []
-    for rows, step in ((low, 1), (high, -1)):
-        ok = np.ones(len(cols), dtype=bool)
-        for k in (1, 2):  # the two rows beyond the rim: inside the image, no other obstacle
-            nb = rows + k * step
-            inside = (nb >= 0) & (nb < h)
-            ok &= inside
-            nb_lab = inst[np.clip(nb, 0, h - 1), cols]
-            ok &= (nb_lab < 0) | (nb_lab == label)
+    for rows, step, ok in ((low, 1, ok_low), (high, -1, ok_high)):
         if not ok.any():
             out.append(None)
             continue

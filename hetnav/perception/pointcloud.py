@@ -13,8 +13,11 @@
   ``remove_radius_outlier(nb_points=16, radius=0.12)`` (measured: a point with 16 others at
   0.99999 r is kept, with 15 others or with 16 at exactly r it is removed).
 
-Both filters are numba kernels on a cell hash (``cache=True``); outputs are deterministic
-(voxel means in cell order). ``hetnav bench fusion`` times them against Open3D.
+Both filters are numba kernels (``cache=True``): the gridding on a dense index over the
+cloud's box of cells (by sorting packed cell keys for a cloud spanning more than
+``DENSE_CELLS_MAX`` cells; both give the same means, bit for bit), the radius filter on a
+hash of radius-sized cells. Outputs are deterministic (voxel means in cell order).
+``hetnav bench fusion`` times them against Open3D.
 """
 
 from __future__ import annotations
@@ -112,93 +115,153 @@ def voxel_downsample(points: np.ndarray, voxel: float = GRID_M) -> np.ndarray:
         pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) == 0:
         return np.zeros((0, 3))
-    k = np.floor(pts / voxel).astype(np.int64)
-    kmin = k.min(axis=0)
-    d = k - kmin
-    dims = d.max(axis=0) + 1
-    if int(np.prod(dims)) > DENSE_CELLS_MAX:
-        # a wide cloud: sort by cell instead (packed keys sort as the cells' rows do)
-        return _into_own_cells(_voxel_means(pts, float(voxel)), np.unique(k, axis=0), pts, k, voxel)
-    # a dense cell index in (x, y, z) order: the same order as sorting packed cell keys
-    lin = (d[:, 0] * dims[1] + d[:, 1]) * dims[2] + d[:, 2]
-    n_cells = int(np.prod(dims))
-    count = np.bincount(lin, minlength=n_cells)
-    occupied = np.flatnonzero(count)
-    out = np.empty((len(occupied), 3))
-    for axis in range(3):
-        out[:, axis] = np.bincount(lin, weights=pts[:, axis], minlength=n_cells)[occupied]
-    cells = np.stack(np.unravel_index(occupied, tuple(dims)), axis=-1) + kmin
-    return _into_own_cells(out / count[occupied, None], cells, pts, k, voxel)
+    means, cells, dense = _voxel_dense(pts, float(voxel), DENSE_CELLS_MAX)
+    if not dense:  # a wide cloud: sort by cell instead (packed keys sort as the cells' rows do)
+        means = _voxel_means(pts, float(voxel))
+        cells = np.unique(np.floor(pts / voxel).astype(np.int64), axis=0)
+    return _into_own_cells(means, cells, pts, voxel)
+
+
+@numba.njit(cache=True)
+def _voxel_dense(
+    pts: np.ndarray, voxel: float, max_cells: int
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Gridding on a dense cell index over the cloud's bounding box of cells: the means
+    ``(M, 3)`` and cells ``(M, 3) int64`` in (x, y, z) cell order, and True; or nothing and
+    False when the box holds more than ``max_cells`` cells. Each cell's sum runs over its
+    points in input order, as ``np.bincount`` adds its weights."""
+    n = pts.shape[0]
+    k = np.empty((n, 3), dtype=np.int64)
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        c = np.int64(math.floor(pts[0, a] / voxel))
+        lo[a] = c
+        hi[a] = c
+    for i in range(n):
+        for a in range(3):
+            c = np.int64(math.floor(pts[i, a] / voxel))
+            k[i, a] = c
+            if c < lo[a]:
+                lo[a] = c
+            elif c > hi[a]:
+                hi[a] = c
+    d0 = hi[0] - lo[0] + 1
+    d1 = hi[1] - lo[1] + 1
+    d2 = hi[2] - lo[2] + 1
+    if float(d0) * float(d1) * float(d2) > max_cells:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), False
+    n_cells = d0 * d1 * d2
+    count = np.zeros(n_cells, dtype=np.int64)
+    sums = np.zeros((n_cells, 3))
+    for i in range(n):
+        lin = ((k[i, 0] - lo[0]) * d1 + (k[i, 1] - lo[1])) * d2 + (k[i, 2] - lo[2])
+        count[lin] += 1
+        sums[lin, 0] += pts[i, 0]
+        sums[lin, 1] += pts[i, 1]
+        sums[lin, 2] += pts[i, 2]
+    m = 0
+    for c in range(n_cells):
+        if count[c] > 0:
+            m += 1
+    means = np.empty((m, 3))
+    cells = np.empty((m, 3), dtype=np.int64)
+    j = 0
+    for c in range(n_cells):
+        if count[c] > 0:
+            for a in range(3):
+                means[j, a] = sums[c, a] / count[c]
+            cells[j, 0] = c // (d1 * d2) + lo[0]
+            cells[j, 1] = (c // d2) % d1 + lo[1]
+            cells[j, 2] = c % d2 + lo[2]
+            j += 1
+    return means, cells, True
 
 
 def _into_own_cells(
-    means: np.ndarray, cells: np.ndarray, pts: np.ndarray, k: np.ndarray, voxel: float
+    means: np.ndarray, cells: np.ndarray, pts: np.ndarray, voxel: float
 ) -> np.ndarray:
     """Clamp each mean ``(M, 3)`` of cell ``cells (M, 3)`` that rounding put outside it into
-    the box of its points (``pts`` in cells ``k``): the mean of points on a cell's lower edge
-    can round just below it (three copies of -0.2 average to -0.20000000000000004, one cell
-    down). Every value in that box lies in the cell, as ``floor(p / voxel)`` is monotone."""
-    for i in np.flatnonzero((np.floor(means / voxel) != cells).any(axis=1)):
-        mine = pts[(k == cells[i]).all(axis=1)]
-        means[i] = np.clip(means[i], mine.min(axis=0), mine.max(axis=0))
+    the box of its points ``pts``: the mean of points on a cell's lower edge can round just
+    below it (three copies of -0.2 average to -0.20000000000000004, one cell down). Every
+    value in that box lies in the cell, as ``floor(p / voxel)`` is monotone."""
+    out = np.flatnonzero((np.floor(means / voxel) != cells).any(axis=1))
+    if len(out):
+        k = np.floor(pts / voxel).astype(np.int64)
+        for i in out:
+            mine = pts[(k == cells[i]).all(axis=1)]
+            means[i] = np.clip(means[i], mine.min(axis=0), mine.max(axis=0))
     return means
 
 
 @numba.njit(cache=True)
 def _radius_mask(pts: np.ndarray, radius: float, need: int) -> np.ndarray:
+    """Whether each point has at least ``need`` others strictly within ``radius``, on a hash
+    of ``radius``-sized cells: every such neighbour lies in the point's cell or one of the
+    26 around it. The neighbouring cells are looked up once per cell, not per point; a cell
+    whose 27 cells hold too few points is rejected whole, and a point's count stops as soon
+    as it is reached (its own cell first)."""
     n = pts.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
     if n == 0:
         return keep
     keys = _cell_keys(pts, radius)
     order = np.argsort(keys, kind="mergesort")
-    skeys = keys[order]
-    # unique cells and their runs in `order`
     starts = np.empty(n + 1, dtype=np.int64)
     ukeys = np.empty(n, dtype=np.int64)
     u = 0
-    for i in range(n):
-        if i == 0 or skeys[i] != skeys[i - 1]:
-            ukeys[u] = skeys[i]
-            starts[u] = i
+    for s in range(n):
+        kk = keys[order[s]]
+        if s == 0 or kk != ukeys[u - 1]:
+            ukeys[u] = kk
+            starts[u] = s
             u += 1
     starts[u] = n
-    ukeys = ukeys[:u]
+    sorted_pts = np.empty((n, 3))  # the points in cell order: each cell's run is contiguous
+    for s in range(n):
+        sorted_pts[s] = pts[order[s]]
     r2 = radius * radius
     field = np.int64((1 << 21) - 1)
-    for i in range(n):
-        k = keys[i]
+    nb = np.empty(27, dtype=np.int64)  # the occupied cells around cell c
+    for c in range(u):
+        k = ukeys[c]
         kx = (k >> 42) & field
         ky = (k >> 21) & field
         kz = k & field
-        count = 0
-        done = False
+        m = 1
+        nb[0] = c  # its own cell first: the nearest points, so the count stops soonest
+        total = starts[c + 1] - starts[c]
         for dx in range(-1, 2):
             for dy in range(-1, 2):
                 for dz in range(-1, 2):
                     nk = ((kx + dx) << 42) | ((ky + dy) << 21) | (kz + dz)
-                    c = np.searchsorted(ukeys, nk)
-                    if c >= u or ukeys[c] != nk:
+                    if nk == k:
                         continue
-                    for s in range(starts[c], starts[c + 1]):
-                        j = order[s]
-                        if j == i:
-                            continue
-                        ddx = pts[j, 0] - pts[i, 0]
-                        ddy = pts[j, 1] - pts[i, 1]
-                        ddz = pts[j, 2] - pts[i, 2]
-                        if ddx * ddx + ddy * ddy + ddz * ddz < r2:
-                            count += 1
-                            if count >= need:
-                                done = True
-                                break
-                    if done:
-                        break
-                if done:
+                    q = np.searchsorted(ukeys[:u], nk)
+                    if q < u and ukeys[q] == nk:
+                        nb[m] = q
+                        m += 1
+                        total += starts[q + 1] - starts[q]
+        if total - 1 < need:  # not enough points in the whole neighbourhood
+            continue
+        for s in range(starts[c], starts[c + 1]):
+            x = sorted_pts[s, 0]
+            y = sorted_pts[s, 1]
+            z = sorted_pts[s, 2]
+            count = 0
+            for t in range(m):
+                q = nb[t]
+                for r in range(starts[q], starts[q + 1]):
+                    if r == s:
+                        continue
+                    ddx = sorted_pts[r, 0] - x
+                    ddy = sorted_pts[r, 1] - y
+                    ddz = sorted_pts[r, 2] - z
+                    if ddx * ddx + ddy * ddy + ddz * ddz < r2:
+                        count += 1
+                if count >= need:
                     break
-            if done:
-                break
-        keep[i] = done
+            keep[order[s]] = count >= need
     return keep
 
 

@@ -65,3 +65,47 @@ def test_filter_cloud_removes_isolated_points():
     out = filter_cloud(np.vstack([blob, far]))
     assert len(out) > 10
     assert np.linalg.norm(out - far, axis=1).min() > 1.0
+
+
+def test_dense_and_sorted_gridding_agree_bit_for_bit(monkeypatch):
+    # clouds spanning few cells are gridded on a dense index, wide ones by sorting: the two
+    # must give the same means in the same order (the sums run in input order in both)
+    import hetnav.perception.pointcloud as pc
+
+    rng = np.random.default_rng(7)
+    pts = np.vstack([rng.normal(0, 0.3, (3000, 3)), np.round(rng.normal(0, 0.2, (500, 3)), 2)])
+    dense = voxel_downsample(pts)
+    monkeypatch.setattr(pc, "DENSE_CELLS_MAX", 0)
+    assert np.array_equal(voxel_downsample(pts), dense)
+
+
+@pytest.mark.parametrize("need", [0, 3, 15, 40])
+def test_radius_filter_equals_brute_force(need):
+    rng = np.random.default_rng(need)
+    # a dense blob, a sparse halo and points on the hash's cell boundaries
+    pts = np.vstack(
+        [
+            rng.normal(0, 0.05, (400, 3)),
+            rng.uniform(-0.6, 0.6, (300, 3)),
+            np.round(rng.uniform(-0.5, 0.5, (200, 3)) / 0.12) * 0.12,
+        ]
+    )
+    d2 = ((pts[:, None, :] - pts[None, :, :]) ** 2).sum(axis=-1)
+    others = (d2 < 0.12**2).sum(axis=1) - 1
+    assert np.array_equal(radius_outlier_mask(pts, 0.12, need), others > need)
+
+
+def test_obstacle_pixels_are_a_stable_sort_of_nonzero():
+    from hetnav.fusion.measurements import _obstacle_pixels
+
+    rng = np.random.default_rng(1)
+    inst = rng.integers(-1, 6, (40, 64)).astype(np.int32)
+    depth = rng.uniform(0.0, 5.0, inst.shape).astype(np.float32)
+    depth[rng.random(inst.shape) < 0.1] = np.nan
+    depth[rng.random(inst.shape) < 0.1] = 0.0
+    v, u = np.nonzero((inst >= 0) & (depth > 0) & np.isfinite(depth))
+    order = np.argsort(inst[v, u], kind="stable")
+    got = _obstacle_pixels(inst, depth)
+    for a, b in zip(got, (v[order], u[order], inst[v, u][order]), strict=True):
+        assert np.array_equal(a, b)
+    assert all(len(a) == 0 for a in _obstacle_pixels(np.full((4, 4), -1), np.ones((4, 4))))
