@@ -109,3 +109,7 @@ def test_obstacle_pixels_are_a_stable_sort_of_nonzero():
     for a, b in zip(got, (v[order], u[order], inst[v, u][order]), strict=True):
         assert np.array_equal(a, b)
     assert all(len(a) == 0 for a in _obstacle_pixels(np.full((4, 4), -1), np.ones((4, 4))))
+    with pytest.raises(ValueError, match="integers"):
+        _obstacle_pixels(inst.astype(float), depth)
+    with pytest.raises(ValueError, match="differ in shape"):
+        _obstacle_pixels(inst, depth[:, 1:])
