@@ -217,6 +217,7 @@ def _radius_mask(pts: np.ndarray, radius: float, need: int) -> np.ndarray:
             starts[u] = s
             u += 1
     starts[u] = n
+    ukeys = ukeys[:u]
     sorted_pts = np.empty((n, 3))  # the points in cell order: each cell's run is contiguous
     for s in range(n):
         sorted_pts[s] = pts[order[s]]
@@ -237,7 +238,7 @@ def _radius_mask(pts: np.ndarray, radius: float, need: int) -> np.ndarray:
                     nk = ((kx + dx) << 42) | ((ky + dy) << 21) | (kz + dz)
                     if nk == k:
                         continue
-                    q = np.searchsorted(ukeys[:u], nk)
+                    q = np.searchsorted(ukeys, nk)
                     if q < u and ukeys[q] == nk:
                         nb[m] = q
                         m += 1
